@@ -11,4 +11,7 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 pub mod config;
+pub mod motor;
 pub mod plant;
+pub mod puma;
+pub mod stewart;

@@ -1,0 +1,1 @@
+//! PUMA 560 follower: DH chain, kinematics, DLS, dynamics (being written).

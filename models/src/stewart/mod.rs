@@ -1,0 +1,1 @@
+//! Stewart-platform leader: geometry, kinematics, dynamics (being written).
