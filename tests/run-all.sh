@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Tether's one test command: installs what the tests need, then runs every tier of the
+# testing ladder (DESIGN §6) that exists so far. CI (.ci/run) calls exactly this.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+cd "$root"
+
+step() { printf '\n=== %s\n' "$*"; }
+
+step "style: cargo fmt --check, cargo clippy -D warnings"
+cargo fmt --all -- --check
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "tiers 1-3: unit and in-process integration tests"
+cargo test --workspace
