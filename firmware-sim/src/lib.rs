@@ -12,3 +12,5 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 pub mod control;
+#[cfg(feature = "std")]
+pub mod sim;
