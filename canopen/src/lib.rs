@@ -1,1 +1,43 @@
-//! Placeholder; filled by its issue.
+//! # tether-canopen
+//!
+//! Sans-I/O CANopen cores: the CiA 301 communication services and the CiA 402 drive
+//! state machine, shared by the drive firmware (slave) and the host (master).
+//!
+//! ## Contract
+//!
+//! This crate is `#![no_std]`, allocates nothing and is fully deterministic: it contains
+//! no I/O and never reads a clock. Every time-dependent entry point takes
+//! `now: tether_hal::Instant`, and time must never go backwards between calls.
+//! Frames are `embedded_can::Frame`s of the caller's type, chosen per method call;
+//! internally every service works on the small [`CanMsg`] copy.
+//!
+//! Composites ([`slave::SlaveNode`], and the services that stand alone) have four
+//! families of methods:
+//!
+//! - getters;
+//! - `handle_frame(now, &frame)` and `handle_timeout(now)` for input from the bus and the
+//!   clock (a spurious `handle_timeout` is harmless);
+//! - mutators for application commands;
+//! - `poll_transmit()`, `poll_event()` and `poll_timeout()` for output. After any input or
+//!   command, drain `poll_transmit` until `None` (frames in the order they must go on the
+//!   bus), then `poll_event` until `None`, then arm one timer at `poll_timeout()`.
+//!
+//! Wire formats follow CiA 301 exactly (COB-IDs of the predefined connection set in
+//! [`cob`], SDO aborts in [`AbortCode`], EMCY in [`emcy`], NMT in [`nmt`]).
+#![no_std]
+#![cfg_attr(not(test), deny(clippy::unwrap_used))]
+
+pub mod abort;
+pub mod cob;
+pub mod emcy;
+pub mod frame;
+pub mod heartbeat;
+pub mod nmt;
+pub mod queue;
+pub mod sync;
+pub mod timer;
+
+pub use abort::AbortCode;
+pub use cob::NodeId;
+pub use frame::CanMsg;
+pub use tether_hal::Instant;
