@@ -1,0 +1,283 @@
+//! Telemetry and bus logs written off the control thread.
+//!
+//! The control loop must never block on a disk, so records go through a **bounded** queue
+//! to a writer thread. When the queue is full the record is dropped and counted — never
+//! silently: [`Recorder::finish`] returns the counts and the run reports them. The writer
+//! flushes on every exit path: an explicit `finish`, and `Drop` (which also runs while a
+//! panic unwinds the control thread).
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
+use std::thread::JoinHandle;
+
+/// A telemetry or log file that could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {source}")]
+pub struct RecordError {
+    /// The file.
+    pub path: PathBuf,
+    /// What the operating system said.
+    #[source]
+    pub source: io::Error,
+}
+
+/// What a recorder did over its life.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RecordStats {
+    /// Lines written.
+    pub written: u64,
+    /// Lines dropped because the queue was full.
+    pub dropped: u64,
+}
+
+enum Msg {
+    Line(String),
+    Flush,
+}
+
+/// A line-oriented file written by a background thread.
+pub struct Recorder {
+    path: PathBuf,
+    tx: Option<SyncSender<Msg>>,
+    writer: Option<JoinHandle<Result<u64, io::Error>>>,
+    dropped: u64,
+    result: Option<Result<RecordStats, RecordError>>,
+}
+
+impl Recorder {
+    /// Create (truncate) `path`, write `header` lines if any, and start the writer with a
+    /// queue of `capacity` lines.
+    pub fn create(path: &Path, header: &[String], capacity: usize) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|source| RecordError {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut out = BufWriter::new(file);
+        for line in header {
+            writeln!(out, "{line}").map_err(|source| RecordError {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        }
+        let (tx, rx) = sync_channel::<Msg>(capacity.max(1));
+        let writer = std::thread::Builder::new()
+            .name("tether-recorder".into())
+            .spawn(move || -> Result<u64, io::Error> {
+                let mut written = 0u64;
+                for msg in rx {
+                    match msg {
+                        Msg::Line(line) => {
+                            out.write_all(line.as_bytes())?;
+                            out.write_all(b"\n")?;
+                            written += 1;
+                        }
+                        Msg::Flush => out.flush()?,
+                    }
+                }
+                out.flush()?;
+                Ok(written)
+            })
+            .map_err(|source| RecordError {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(Recorder {
+            path: path.to_path_buf(),
+            tx: Some(tx),
+            writer: Some(writer),
+            dropped: 0,
+            result: None,
+        })
+    }
+
+    /// Queue one line (without its newline). Never blocks; a full queue drops and counts.
+    pub fn record(&mut self, line: String) {
+        if let Some(tx) = &self.tx {
+            match tx.try_send(Msg::Line(line)) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                    self.dropped += 1
+                }
+            }
+        }
+    }
+
+    /// Ask the writer to flush what it has (e.g. at a phase boundary). Never blocks.
+    pub fn flush(&mut self) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.try_send(Msg::Flush);
+        }
+    }
+
+    /// Lines dropped so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Close the queue, wait for the writer to write and flush everything, and return the
+    /// counts (or the first write error).
+    pub fn finish(&mut self) -> Result<RecordStats, RecordError> {
+        if let Some(r) = &self.result {
+            return clone_result(r, &self.path);
+        }
+        self.tx = None; // closing the channel ends the writer's loop
+        let result = match self.writer.take().map(JoinHandle::join) {
+            Some(Ok(Ok(written))) => Ok(RecordStats {
+                written,
+                dropped: self.dropped,
+            }),
+            Some(Ok(Err(source))) => Err(RecordError {
+                path: self.path.clone(),
+                source,
+            }),
+            Some(Err(_)) | None => Err(RecordError {
+                path: self.path.clone(),
+                source: io::Error::other("the writer thread panicked"),
+            }),
+        };
+        let out = clone_result(&result, &self.path);
+        self.result = Some(result);
+        out
+    }
+}
+
+fn clone_result(
+    r: &Result<RecordStats, RecordError>,
+    path: &Path,
+) -> Result<RecordStats, RecordError> {
+    match r {
+        Ok(s) => Ok(*s),
+        Err(e) => Err(RecordError {
+            path: path.to_path_buf(),
+            source: io::Error::new(e.source.kind(), e.source.to_string()),
+        }),
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        // Flush on every exit path, including a panic unwinding the control thread.
+        let _ = self.finish();
+    }
+}
+
+/// One line of a candump log (`candump -l` format, what `canplayer`, python-can's
+/// `can.player` / `can.io.CanutilsLogReader` and `cantools decode` read):
+/// `(seconds.micros) iface ID#DATA` for classic frames, `ID##F DATA` for CAN FD frames
+/// with flags nibble F (bit 0: bit-rate switch). Ids are 3 hex digits, extended 8.
+pub fn candump_line(
+    time_s: f64,
+    iface: &str,
+    id: u32,
+    extended: bool,
+    data: &[u8],
+    fd_flags: Option<u8>,
+) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(40 + 2 * data.len());
+    let micros = (time_s.max(0.0) * 1e6).round() as u64;
+    let _ = write!(
+        s,
+        "({}.{:06}) {} ",
+        micros / 1_000_000,
+        micros % 1_000_000,
+        iface
+    );
+    if extended {
+        let _ = write!(s, "{id:08X}");
+    } else {
+        let _ = write!(s, "{id:03X}");
+    }
+    match fd_flags {
+        Some(f) => {
+            let _ = write!(s, "##{:X}", f & 0xF);
+        }
+        None => s.push('#'),
+    }
+    for b in data {
+        let _ = write!(s, "{b:02X}");
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lines_survive_drop_and_are_counted() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
+        {
+            let mut r = Recorder::create(&path, &["a,b".into()], 1 << 16).unwrap();
+            for k in 0..1000 {
+                r.record(format!("{k},{}", k * 2));
+            }
+            // dropped without finish(): Drop must flush
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<_> = text.lines().collect();
+        assert_eq!(lines.len(), 1001);
+        assert_eq!(lines[0], "a,b");
+        assert_eq!(lines[1000], "999,1998");
+    }
+
+    #[test]
+    fn a_full_queue_drops_and_counts_never_blocks() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
+        let mut r = Recorder::create(&path, &[], 1).unwrap();
+        for k in 0..100_000 {
+            r.record(format!("{k}"));
+        }
+        let stats = r.finish().unwrap();
+        assert_eq!(stats.written + stats.dropped, 100_000);
+        let lines = std::fs::read_to_string(&path).unwrap().lines().count() as u64;
+        assert_eq!(lines, stats.written);
+    }
+
+    #[test]
+    fn lines_survive_a_panicking_producer() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.csv");
+        let p2 = path.clone();
+        let result = std::thread::spawn(move || {
+            let mut r = Recorder::create(&p2, &[], 1024).unwrap();
+            r.record("before".into());
+            panic!("worker dies");
+        })
+        .join();
+        assert!(result.is_err());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "before\n");
+    }
+
+    #[test]
+    fn unwritable_path_names_the_file() {
+        let e = Recorder::create(Path::new("/nonexistent/x.csv"), &[], 4)
+            .err()
+            .unwrap();
+        assert!(e.to_string().starts_with("/nonexistent/x.csv:"), "{e}");
+    }
+
+    #[test]
+    fn candump_lines_match_can_utils_format() {
+        assert_eq!(
+            candump_line(1.5, "vcan0", 0x181, false, &[0x27, 0x06, 0xFF], None),
+            "(1.500000) vcan0 181#2706FF"
+        );
+        assert_eq!(
+            candump_line(0.0, "vcan1", 0x80, false, &[], None),
+            "(0.000000) vcan1 080#"
+        );
+        assert_eq!(
+            candump_line(2.0, "can0", 0x1234567, true, &[1], None),
+            "(2.000000) can0 01234567#01"
+        );
+        assert_eq!(
+            candump_line(3.25, "vcan0", 0x123, false, &[0xAA; 12], Some(1)),
+            "(3.250000) vcan0 123##1AAAAAAAAAAAAAAAAAAAAAAAA"
+        );
+    }
+}
