@@ -4,5 +4,6 @@
 //! never knows whether a drive is real or simulated), and what a run reports.
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
+pub mod busload;
 pub mod report;
 pub mod telemetry;
