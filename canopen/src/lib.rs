@@ -33,6 +33,7 @@ pub mod emcy;
 pub mod frame;
 pub mod heartbeat;
 pub mod nmt;
+pub mod od;
 pub mod queue;
 pub mod sync;
 pub mod timer;
