@@ -1,0 +1,300 @@
+//! The leader as a simulated plant: rigid-body mechanics with end stops ([`LeaderMechanics`])
+//! and six exact-RL armatures ([`LeaderPlant`], implementing [`crate::plant::Plant`]).
+//!
+//! Integration: the armature currents are stepped exactly for the step's held motor speed
+//! (see [`crate::motor`]); the mechanics uses semi-implicit (symplectic) Euler in pose
+//! coordinates, `q̇ += h·q̈(q, q̇)`, then `q += h·q̇`. The pose is the state; leg lengths and
+//! motor angles follow from it through the rigid transmission.
+
+use nalgebra::Vector6;
+
+use super::dynamics::LeaderDynamics;
+use super::geometry::{twist_from_pose_rate, Pose, PoseRate, Twist};
+use super::kinematics::{Legs, Stroke};
+use super::params::LeaderRig;
+use crate::motor::Armature;
+use crate::plant::{Plant, StepReport};
+
+/// Platform mechanics: state (pose, pose rate), dynamics and the legs' end stops.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LeaderMechanics {
+    dynamics: LeaderDynamics,
+    stroke: Stroke,
+    stop_stiffness_n_per_m: f64,
+    stop_damping_n_s_per_m: f64,
+    pose: Pose,
+    rate: PoseRate,
+    legs: Legs,
+    leg_rates_m_s: Vector6<f64>,
+}
+
+impl LeaderMechanics {
+    /// At rest in the neutral pose.
+    pub fn new(rig: &LeaderRig) -> Self {
+        let dynamics = LeaderDynamics::new(rig);
+        let pose = Pose::zeros();
+        LeaderMechanics {
+            dynamics,
+            stroke: Stroke::new(&rig.actuator),
+            stop_stiffness_n_per_m: rig.actuator.stop_stiffness_n_per_m,
+            stop_damping_n_s_per_m: rig.actuator.stop_damping_n_s_per_m,
+            pose,
+            rate: PoseRate::zeros(),
+            legs: Legs::new(dynamics.geometry(), &pose),
+            leg_rates_m_s: Vector6::zeros(),
+        }
+    }
+
+    /// The inertial model.
+    pub fn dynamics(&self) -> &LeaderDynamics {
+        &self.dynamics
+    }
+
+    /// The legs' stroke (end stops).
+    pub fn stroke(&self) -> &Stroke {
+        &self.stroke
+    }
+
+    /// Pose relative to neutral.
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    /// Pose rate (Euler-angle rates for the angles).
+    pub fn pose_rate(&self) -> &PoseRate {
+        &self.rate
+    }
+
+    /// Twist `[v, ω]` in the base frame.
+    pub fn twist(&self) -> Twist {
+        twist_from_pose_rate(&self.pose, &self.rate)
+    }
+
+    /// Inverse kinematics at the current pose.
+    pub fn legs(&self) -> &Legs {
+        &self.legs
+    }
+
+    /// Leg speeds, m/s.
+    pub fn leg_rates_m_s(&self) -> &Vector6<f64> {
+        &self.leg_rates_m_s
+    }
+
+    /// Place the platform (initial conditions, tests).
+    pub fn set_state(&mut self, pose: Pose, rate: PoseRate) {
+        self.pose = pose;
+        self.rate = rate;
+        self.refresh();
+    }
+
+    fn refresh(&mut self) {
+        self.legs = Legs::new(self.dynamics.geometry(), &self.pose);
+        self.leg_rates_m_s = self.legs.leg_rates(&self.pose, &self.rate);
+    }
+
+    /// End-stop force on each leg (N, positive lengthening) and the bitmask of engaged stops.
+    /// A stop is a one-sided spring–damper beyond the stroke that only pushes back.
+    pub fn stop_forces_n(&self) -> (Vector6<f64>, u8) {
+        let mut f = Vector6::zeros();
+        let mut mask = 0u8;
+        for i in 0..6 {
+            let l = self.legs.lengths_m[i];
+            let ld = self.leg_rates_m_s[i];
+            let (k, c) = (self.stop_stiffness_n_per_m, self.stop_damping_n_s_per_m);
+            if l < self.stroke.min_length_m {
+                f[i] = (k * (self.stroke.min_length_m - l) - c * ld).max(0.0);
+                mask |= 1 << i;
+            } else if l > self.stroke.max_length_m {
+                f[i] = (-k * (l - self.stroke.max_length_m) - c * ld).min(0.0);
+                mask |= 1 << i;
+            }
+        }
+        (f, mask)
+    }
+
+    /// Energy stored in engaged end stops, J.
+    pub fn stop_energy_j(&self) -> f64 {
+        let mut e = 0.0;
+        for l in self.legs.lengths_m.iter() {
+            let d = if *l < self.stroke.min_length_m {
+                self.stroke.min_length_m - l
+            } else if *l > self.stroke.max_length_m {
+                l - self.stroke.max_length_m
+            } else {
+                0.0
+            };
+            e += 0.5 * self.stop_stiffness_n_per_m * d * d;
+        }
+        e
+    }
+
+    /// Advance by `dt_s` with these actuator forces (N, at the legs, positive lengthening;
+    /// end-stop forces are added here). Returns the end stops engaged after the step.
+    ///
+    /// The forward dynamics cannot fail for a finite state inside the stroke (the mass
+    /// matrix is positive definite and |θ| stays far from 90°); should it fail on a
+    /// non-finite input the platform holds its velocity for the step.
+    pub fn step(&mut self, actuator_forces_n: &Vector6<f64>, dt_s: f64) -> u8 {
+        let (stop, _) = self.stop_forces_n();
+        let accel = self
+            .dynamics
+            .forward_with_legs(
+                &self.legs,
+                &self.pose,
+                &self.rate,
+                &(actuator_forces_n + stop),
+            )
+            .unwrap_or_else(|_| PoseRate::zeros());
+        self.rate += accel * dt_s;
+        self.pose += self.rate * dt_s;
+        self.refresh();
+        self.stop_forces_n().1
+    }
+
+    /// Kinetic + gravitational + end-stop energy, J.
+    pub fn energy_j(&self) -> f64 {
+        self.dynamics.energy_j(&self.pose, &self.rate) + self.stop_energy_j()
+    }
+}
+
+/// The Stewart-platform leader with its six motors: the plant the simulated drives see.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LeaderPlant {
+    mechanics: LeaderMechanics,
+    armatures: [Armature; 6],
+    supply_v: f64,
+    stiction_band_rad_s: f64,
+    neutral_lengths_m: Vector6<f64>,
+    motor_rad_per_leg_m: f64,
+    time_s: f64,
+}
+
+impl LeaderPlant {
+    /// At rest in the neutral pose with no current.
+    pub fn new(rig: &LeaderRig) -> Self {
+        let mechanics = LeaderMechanics::new(rig);
+        LeaderPlant {
+            neutral_lengths_m: mechanics.legs().lengths_m,
+            motor_rad_per_leg_m: mechanics.dynamics().motor_rad_per_leg_m(),
+            mechanics,
+            armatures: [Armature::new(rig.motor); 6],
+            supply_v: rig.supply_v,
+            stiction_band_rad_s: rig.actuator.friction_stiction_band_rad_s,
+            time_s: 0.0,
+        }
+    }
+
+    /// The mechanics (pose, legs, dynamics).
+    pub fn mechanics(&self) -> &LeaderMechanics {
+        &self.mechanics
+    }
+
+    /// Place the platform (initial conditions); currents are left as they are.
+    pub fn set_state(&mut self, pose: Pose, rate: PoseRate) {
+        self.mechanics.set_state(pose, rate);
+    }
+
+    /// The six armatures.
+    pub fn armatures(&self) -> &[Armature; 6] {
+        &self.armatures
+    }
+
+    /// Set one armature current (initial conditions, tests).
+    pub fn set_current_a(&mut self, i: usize, current_a: f64) {
+        if let Some(a) = self.armatures.get_mut(i) {
+            a.set_current_a(current_a);
+        }
+    }
+
+    /// Supply voltage, V.
+    pub fn supply_v(&self) -> f64 {
+        self.supply_v
+    }
+
+    /// Leg lengths at the neutral pose (the zero of the motor angles), m.
+    pub fn neutral_lengths_m(&self) -> &Vector6<f64> {
+        &self.neutral_lengths_m
+    }
+}
+
+impl Plant for LeaderPlant {
+    fn step(&mut self, terminal_voltage_v: &[f64; 6], dt_s: f64) -> StepReport {
+        let mut report = StepReport::default();
+        let mut forces = Vector6::zeros();
+        let k = self.motor_rad_per_leg_m;
+        for (i, arm) in self.armatures.iter_mut().enumerate() {
+            let speed = k * self.mechanics.leg_rates_m_s[i];
+            let st = arm.step(terminal_voltage_v[i], self.supply_v, speed, dt_s);
+            if st.voltage_clipped {
+                report.voltage_clipped |= 1 << i;
+            }
+            let friction = arm
+                .params()
+                .friction_torque_n_m(speed, self.stiction_band_rad_s);
+            forces[i] = k * (arm.torque_n_m() - friction);
+        }
+        report.at_hard_stop = self.mechanics.step(&forces, dt_s);
+        self.time_s += dt_s;
+        report
+    }
+
+    fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Zero at the neutral pose; positive turning lengthens the leg.
+    fn motor_angle_rad(&self, i: usize) -> f64 {
+        match (
+            self.mechanics.legs.lengths_m.get(i),
+            self.neutral_lengths_m.get(i),
+        ) {
+            (Some(l), Some(l0)) => self.motor_rad_per_leg_m * (l - l0),
+            _ => f64::NAN,
+        }
+    }
+
+    fn motor_speed_rad_s(&self, i: usize) -> f64 {
+        self.mechanics
+            .leg_rates_m_s
+            .get(i)
+            .map_or(f64::NAN, |v| self.motor_rad_per_leg_m * v)
+    }
+
+    fn current_a(&self, i: usize) -> f64 {
+        self.armatures.get(i).map_or(f64::NAN, Armature::current_a)
+    }
+
+    fn axis_position(&self, i: usize) -> f64 {
+        self.mechanics
+            .legs
+            .lengths_m
+            .get(i)
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+
+    fn axis_velocity(&self, i: usize) -> f64 {
+        self.mechanics
+            .leg_rates_m_s
+            .get(i)
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+
+    fn axis_per_motor_rad(&self, i: usize) -> f64 {
+        if i < 6 {
+            1.0 / self.motor_rad_per_leg_m
+        } else {
+            f64::NAN
+        }
+    }
+
+    fn energy_j(&self) -> f64 {
+        self.mechanics.energy_j()
+            + self
+                .armatures
+                .iter()
+                .map(Armature::magnetic_energy_j)
+                .sum::<f64>()
+    }
+}
