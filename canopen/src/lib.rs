@@ -35,6 +35,7 @@ pub mod heartbeat;
 pub mod nmt;
 pub mod od;
 pub mod queue;
+pub mod sdo;
 pub mod sync;
 pub mod timer;
 
