@@ -34,6 +34,7 @@ pub mod frame;
 pub mod heartbeat;
 pub mod nmt;
 pub mod od;
+pub mod pdo;
 pub mod queue;
 pub mod sdo;
 pub mod sync;

@@ -26,11 +26,13 @@
 //! assert_eq!(od.sdo_write(0x6061, 0, &[8]), Err(AbortCode::NoSuchObject));
 //! ```
 
+mod build;
 mod desc;
 
 use core::cmp::Ordering;
 use core::fmt;
 
+pub use build::{concat, sorted};
 pub use desc::{Access, DataType, DefaultValue, ObjectCode, ObjectDesc, UnknownDataType, Value};
 
 use crate::abort::AbortCode;
