@@ -8,7 +8,7 @@ use super::{PdoConfig, PdoError};
 
 /// Write the low `bits` of `value` at bit `pos` of `buf` (caller keeps pos + bits ≤ 64).
 fn put_bits(buf: &mut [u8; 8], pos: usize, bits: usize, value: u32) {
-    if pos % 8 == 0 && bits % 8 == 0 {
+    if pos.is_multiple_of(8) && bits.is_multiple_of(8) {
         let start = pos / 8;
         let n = bits / 8;
         buf[start..start + n].copy_from_slice(&value.to_le_bytes()[..n]);
@@ -26,7 +26,7 @@ fn put_bits(buf: &mut [u8; 8], pos: usize, bits: usize, value: u32) {
 
 /// Read `bits` bits at bit `pos` of `buf` (caller keeps pos + bits ≤ 64).
 fn get_bits(buf: &[u8; 8], pos: usize, bits: usize) -> u32 {
-    if pos % 8 == 0 && bits % 8 == 0 {
+    if pos.is_multiple_of(8) && bits.is_multiple_of(8) {
         let start = pos / 8;
         let mut le = [0u8; 4];
         le[..bits / 8].copy_from_slice(&buf[start..start + bits / 8]);
