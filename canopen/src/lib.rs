@@ -28,6 +28,7 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 pub mod abort;
+pub mod cia402;
 pub mod cob;
 pub mod emcy;
 pub mod frame;
