@@ -20,5 +20,5 @@ pub use dynamics::{DynamicsError, LeaderDynamics};
 pub use geometry::{Geometry, Pose, PoseRate, Twist};
 pub use kinematics::{forward_kinematics, FkError, FkOptions, Legs, Stroke, Workspace};
 pub use params::LeaderRig;
-pub use plant::{LeaderMechanics, LeaderPlant};
+pub use plant::{Integrator, LeaderMechanics, LeaderPlant};
 pub use trajectory::paper_trajectory;

@@ -2,8 +2,9 @@
 //! and six exact-RL armatures ([`LeaderPlant`], implementing [`crate::plant::Plant`]).
 //!
 //! Integration: the armature currents are stepped exactly for the step's held motor speed
-//! (see [`crate::motor`]); the mechanics uses semi-implicit (symplectic) Euler in pose
-//! coordinates, `q̇ += h·q̈(q, q̇)`, then `q += h·q̇`. The pose is the state; leg lengths and
+//! (see [`crate::motor`]); the mechanics uses, by default, semi-implicit (symplectic) Euler
+//! in pose coordinates, `q̇ += h·q̈(q, q̇)`, then `q += h·q̇`, or classical RK4
+//! ([`Integrator`]) with the motor torques held over the step. The pose is the state; leg lengths and
 //! motor angles follow from it through the rigid transmission.
 
 use nalgebra::Vector6;
@@ -14,6 +15,16 @@ use super::kinematics::{Legs, Stroke};
 use super::params::LeaderRig;
 use crate::motor::Armature;
 use crate::plant::{Plant, StepReport};
+
+/// How [`LeaderMechanics::step`] integrates.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Integrator {
+    /// Semi-implicit (symplectic) Euler: one dynamics evaluation; energy error O(h).
+    #[default]
+    SymplecticEuler,
+    /// Classical Runge–Kutta: four evaluations; energy error O(h⁴).
+    RungeKutta4,
+}
 
 /// Platform mechanics: state (pose, pose rate), dynamics and the legs' end stops.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,6 +37,7 @@ pub struct LeaderMechanics {
     rate: PoseRate,
     legs: Legs,
     leg_rates_m_s: Vector6<f64>,
+    integrator: Integrator,
 }
 
 impl LeaderMechanics {
@@ -42,6 +54,7 @@ impl LeaderMechanics {
             rate: PoseRate::zeros(),
             legs: Legs::new(dynamics.geometry(), &pose),
             leg_rates_m_s: Vector6::zeros(),
+            integrator: Integrator::default(),
         }
     }
 
@@ -95,12 +108,15 @@ impl LeaderMechanics {
     /// End-stop force on each leg (N, positive lengthening) and the bitmask of engaged stops.
     /// A stop is a one-sided spring–damper beyond the stroke that only pushes back.
     pub fn stop_forces_n(&self) -> (Vector6<f64>, u8) {
+        self.stops(&self.legs.lengths_m, &self.leg_rates_m_s)
+    }
+
+    fn stops(&self, lengths_m: &Vector6<f64>, rates_m_s: &Vector6<f64>) -> (Vector6<f64>, u8) {
         let mut f = Vector6::zeros();
         let mut mask = 0u8;
+        let (k, c) = (self.stop_stiffness_n_per_m, self.stop_damping_n_s_per_m);
         for i in 0..6 {
-            let l = self.legs.lengths_m[i];
-            let ld = self.leg_rates_m_s[i];
-            let (k, c) = (self.stop_stiffness_n_per_m, self.stop_damping_n_s_per_m);
+            let (l, ld) = (lengths_m[i], rates_m_s[i]);
             if l < self.stroke.min_length_m {
                 f[i] = (k * (self.stroke.min_length_m - l) - c * ld).max(0.0);
                 mask |= 1 << i;
@@ -128,25 +144,57 @@ impl LeaderMechanics {
         e
     }
 
+    /// The integration scheme.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+
+    /// Choose the integration scheme.
+    pub fn set_integrator(&mut self, integrator: Integrator) {
+        self.integrator = integrator;
+    }
+
+    /// q̈ with actuator and end-stop forces. The forward dynamics cannot fail for a finite
+    /// state inside the stroke (the mass matrix is positive definite, |θ| stays far from
+    /// 90°); should it fail on a non-finite input, the platform holds its velocity.
+    fn acceleration(
+        &self,
+        legs: &Legs,
+        pose: &Pose,
+        rate: &PoseRate,
+        actuator_forces_n: &Vector6<f64>,
+    ) -> PoseRate {
+        let (stop, _) = self.stops(&legs.lengths_m, &legs.leg_rates(pose, rate));
+        self.dynamics
+            .forward_with_legs(legs, pose, rate, &(actuator_forces_n + stop))
+            .unwrap_or_else(|_| PoseRate::zeros())
+    }
+
     /// Advance by `dt_s` with these actuator forces (N, at the legs, positive lengthening;
-    /// end-stop forces are added here). Returns the end stops engaged after the step.
-    ///
-    /// The forward dynamics cannot fail for a finite state inside the stroke (the mass
-    /// matrix is positive definite and |θ| stays far from 90°); should it fail on a
-    /// non-finite input the platform holds its velocity for the step.
+    /// end-stop forces are added here), held over the step. Returns the end stops engaged
+    /// after the step.
     pub fn step(&mut self, actuator_forces_n: &Vector6<f64>, dt_s: f64) -> u8 {
-        let (stop, _) = self.stop_forces_n();
-        let accel = self
-            .dynamics
-            .forward_with_legs(
-                &self.legs,
-                &self.pose,
-                &self.rate,
-                &(actuator_forces_n + stop),
-            )
-            .unwrap_or_else(|_| PoseRate::zeros());
-        self.rate += accel * dt_s;
-        self.pose += self.rate * dt_s;
+        let f = actuator_forces_n;
+        match self.integrator {
+            Integrator::SymplecticEuler => {
+                let accel = self.acceleration(&self.legs, &self.pose, &self.rate, f);
+                self.rate += accel * dt_s;
+                self.pose += self.rate * dt_s;
+            }
+            Integrator::RungeKutta4 => {
+                let geo = *self.dynamics.geometry();
+                let (q0, v0) = (self.pose, self.rate);
+                let a1 = self.acceleration(&self.legs, &q0, &v0, f);
+                let (q2, v2) = (q0 + v0 * (0.5 * dt_s), v0 + a1 * (0.5 * dt_s));
+                let a2 = self.acceleration(&Legs::new(&geo, &q2), &q2, &v2, f);
+                let (q3, v3) = (q0 + v2 * (0.5 * dt_s), v0 + a2 * (0.5 * dt_s));
+                let a3 = self.acceleration(&Legs::new(&geo, &q3), &q3, &v3, f);
+                let (q4, v4) = (q0 + v3 * dt_s, v0 + a3 * dt_s);
+                let a4 = self.acceleration(&Legs::new(&geo, &q4), &q4, &v4, f);
+                self.pose = q0 + (v0 + (v2 + v3) * 2.0 + v4) * (dt_s / 6.0);
+                self.rate = v0 + (a1 + (a2 + a3) * 2.0 + a4) * (dt_s / 6.0);
+            }
+        }
         self.refresh();
         self.stop_forces_n().1
     }
@@ -192,6 +240,11 @@ impl LeaderPlant {
     /// Place the platform (initial conditions); currents are left as they are.
     pub fn set_state(&mut self, pose: Pose, rate: PoseRate) {
         self.mechanics.set_state(pose, rate);
+    }
+
+    /// Choose the mechanics' integration scheme (default semi-implicit Euler).
+    pub fn set_integrator(&mut self, integrator: Integrator) {
+        self.mechanics.set_integrator(integrator);
     }
 
     /// The six armatures.
