@@ -38,6 +38,7 @@ pub mod od;
 pub mod pdo;
 pub mod queue;
 pub mod sdo;
+pub mod slave;
 pub mod sync;
 pub mod timer;
 

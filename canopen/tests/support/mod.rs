@@ -2,6 +2,8 @@
 //! (quinn's `Pair::step` style) and a test object dictionary.
 #![allow(dead_code)]
 
+pub mod rig;
+
 use std::collections::VecDeque;
 
 use tether_canopen::od::{
