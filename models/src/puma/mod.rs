@@ -24,9 +24,13 @@ pub mod dh;
 pub mod dls;
 pub mod dynamics;
 pub mod kinematics;
+pub mod params;
+pub mod plant;
 mod spatial;
 
 pub use dh::{DhChain, DhLink, JointMap, JointRange};
 pub use dls::{dls_inverse, dls_solve, manipulability, Damping, DlsError};
 pub use dynamics::{Configuration, DynamicsError, InertiaWarning, LinkInertial, PumaDynamics};
 pub use kinematics::{Frames, ToolPose};
+pub use params::{FollowerRig, JointDesc};
+pub use plant::{FollowerPlant, StateError};
