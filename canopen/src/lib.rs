@@ -32,6 +32,7 @@ pub mod cia402;
 pub mod cob;
 pub mod emcy;
 pub mod frame;
+pub mod master;
 pub mod heartbeat;
 pub mod nmt;
 pub mod od;

@@ -106,6 +106,24 @@ impl SyncProducer {
         self.late
     }
 
+    /// A SYNC right now, outside the schedule (lock-step drivers pace SYNC themselves);
+    /// the counter advances as for a scheduled one.
+    pub fn produce(&mut self) -> CanMsg {
+        encode(self.next_counter())
+    }
+
+    fn next_counter(&mut self) -> Option<u8> {
+        if self.overflow == 0 {
+            return None;
+        }
+        self.counter = if self.counter >= self.overflow {
+            1
+        } else {
+            self.counter + 1
+        };
+        Some(self.counter)
+    }
+
     /// The SYNC due at `now`, if any. The schedule stays on the grid `start + k·period`:
     /// when called late by whole periods, the missed SYNCs are skipped (and counted), not
     /// sent in a burst.
@@ -120,17 +138,7 @@ impl SyncProducer {
             self.late = self.late.saturating_add(1);
         }
         self.next = Some(next);
-        let counter = if self.overflow == 0 {
-            None
-        } else {
-            self.counter = if self.counter >= self.overflow {
-                1
-            } else {
-                self.counter + 1
-            };
-            Some(self.counter)
-        };
-        Some(encode(counter))
+        Some(self.produce())
     }
 }
 
@@ -208,6 +216,7 @@ mod tests {
             *slot = m.data()[0];
         }
         assert_eq!(seen, [1, 2, 3, 1, 2, 3, 1]);
+        assert_eq!(p.produce().data(), &[2], "manual SYNC shares the counter");
     }
 
     #[test]
