@@ -381,6 +381,9 @@ impl Drop for VirtualEndpoint {
 
 impl CanBus for VirtualEndpoint {
     async fn send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
+        // Never waits for room, so take part in tokio's cooperative budget: a task sending
+        // in a tight loop still lets the receivers on its worker run.
+        tokio::task::coop::consume_budget().await;
         self.send_now(frame).map(|_| ())
     }
 
@@ -389,6 +392,7 @@ impl CanBus for VirtualEndpoint {
     }
 
     async fn recv(&self) -> Result<Received, BusError> {
+        tokio::task::coop::consume_budget().await;
         loop {
             // Register interest before looking, so a frame queued in between is not missed
             // (notify_one leaves a permit when nobody waits yet).

@@ -425,3 +425,25 @@ fn lock_step_loop_on_a_manual_clock() {
     );
     assert!((load - 0.865).abs() < 1e-9, "{load}");
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_flooding_sender_lets_receivers_on_its_thread_run() {
+    // One thread, a sender that never awaits anything but `send`: the bus takes part in
+    // tokio's cooperative budget, so the receiver keeps up and a modest queue never fills.
+    // (Paused time: if frames stop coming, the runtime idles and the timeout ends the loop.)
+    const FRAMES: u32 = 10_000;
+    let bus = VirtualBus::builder("flood").queue_capacity(512).build();
+    let rx = bus.endpoint("rx");
+    let tx = bus.endpoint("tx");
+    let receiver = tokio::spawn(async move {
+        while let Ok(r) = tokio::time::timeout(Duration::from_secs(1), rx.recv()).await {
+            r.unwrap();
+        }
+        rx.stats()
+    });
+    for n in 0..FRAMES {
+        tx.send(&tagged(0, n)).await.unwrap();
+    }
+    let stats = receiver.await.unwrap();
+    assert_eq!((stats.rx_frames, stats.rx_overflows), (FRAMES as u64, 0));
+}
