@@ -141,7 +141,7 @@ mod tests {
     fn missing_interface_message_says_how_to_create_vcan() {
         let e = BusError::NoSuchInterface {
             interface: "vcan7".into(),
-            source: io::Error::from_raw_os_error(libc_enodev()),
+            source: io::Error::from_raw_os_error(libc::ENODEV),
         };
         let m = e.to_string();
         assert!(m.contains("`vcan7`"), "{m}");
@@ -163,9 +163,5 @@ mod tests {
         );
         let fd = BusError::FdNotSupported { bus: "can0".into() };
         assert!(!fd.is_transient());
-    }
-
-    fn libc_enodev() -> i32 {
-        19 // ENODEV on Linux
     }
 }
