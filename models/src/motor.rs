@@ -46,7 +46,11 @@ impl Validate for DcMotorParams {
     fn validate(&self, p: &mut Vec<(String, String)>) {
         require_positive(p, "resistance_ohm", self.resistance_ohm);
         require_positive(p, "inductance_h", self.inductance_h);
-        require_positive(p, "torque_constant_n_m_per_a", self.torque_constant_n_m_per_a);
+        require_positive(
+            p,
+            "torque_constant_n_m_per_a",
+            self.torque_constant_n_m_per_a,
+        );
         require_positive(p, "back_emf_v_s_per_rad", self.back_emf_v_s_per_rad);
         require_positive(p, "rotor_inertia_kg_m2", self.rotor_inertia_kg_m2);
         require_non_negative(p, "viscous_n_m_s_per_rad", self.viscous_n_m_s_per_rad);
