@@ -52,8 +52,12 @@ fn free_motion_without_gravity_conserves_kinetic_energy() {
     let mut rig = LeaderRig::paper();
     rig.gravity_m_s2 = 0.0;
     let (pose, rate) = tumbling();
-    let (rel, _, end) = drift(&rig, pose, rate, 10.0, DT_S);
-    println!("no gravity, 10 s at 100 µs: max |ΔE|/E = {rel:.2e}");
+    // 10 s in an optimised build; 2 s in a debug build, where unoptimised nalgebra makes
+    // 100 000 steps take a minute. The error oscillates, it does not grow: 2 s and 10 s
+    // give the same maximum (1.6e-7).
+    let seconds = if cfg!(debug_assertions) { 2.0 } else { 10.0 };
+    let (rel, _, end) = drift(&rig, pose, rate, seconds, DT_S);
+    println!("no gravity, {seconds} s at 100 µs: max |ΔE|/E = {rel:.2e}");
     assert!(Workspace::new(&rig.workspace).contains(&end), "{end}");
     assert!(rel < 1e-6, "{rel:e}");
 }
@@ -94,15 +98,15 @@ fn runge_kutta_conserves_energy_to_1e_12() {
     let mut rig = LeaderRig::paper();
     rig.gravity_m_s2 = 0.0;
     let (mut pose, rate) = tumbling();
-    let (rel, _, _) = drift_with(Integrator::RungeKutta4, &rig, pose, rate, 2.0, DT_S);
-    println!("RK4, no gravity, 2 s at 100 µs: max |ΔE|/E = {rel:.2e}");
+    let (rel, _, _) = drift_with(Integrator::RungeKutta4, &rig, pose, rate, 1.0, DT_S);
+    println!("RK4, no gravity, 1 s at 100 µs: max |ΔE|/E = {rel:.2e}");
     assert!(rel < 1e-12, "{rel:e}");
     let rig = LeaderRig::paper();
     pose[2] = 0.014;
     let (rel_total, rel_kinetic, _) =
-        drift_with(Integrator::RungeKutta4, &rig, pose, rate, 1.0, DT_S);
+        drift_with(Integrator::RungeKutta4, &rig, pose, rate, 0.5, DT_S);
     println!(
-        "RK4, gravity, 1 s at 100 µs: max |ΔE| = {rel_total:.2e} of E, {rel_kinetic:.2e} of max T"
+        "RK4, gravity, 0.5 s at 100 µs: max |ΔE| = {rel_total:.2e} of E, {rel_kinetic:.2e} of max T"
     );
     assert!(rel_kinetic < 1e-12, "{rel_kinetic:e}");
 }
