@@ -1,4 +1,4 @@
-//! Hot paths of a drive at a 1 kHz SYNC: one RPDO + SYNC (apply, sample one TPDO) on a
+//! Hot paths of a drive at a 1 kHz SYNC: one RPDO + SYNC (apply it, sample two TPDOs) on a
 //! slave with a realistic object dictionary; an expedited SDO request; PDO packing.
 #![allow(missing_docs)] // criterion_group! generates an undocumented pub fn
 

@@ -20,6 +20,9 @@
 
 use core::fmt;
 
+use crate::abort::AbortCode;
+use crate::od::{ObjectDesc, ObjectDictionary, Value, WriteValue};
+
 /// Controlword bit 7.
 pub const CW_FAULT_RESET: u16 = 1 << 7;
 /// Controlword bit 8.
@@ -443,6 +446,27 @@ impl Drive402 {
     }
 }
 
+/// An object-dictionary [`crate::od::Validator`] for CiA 402 drives: refuses writes of
+/// 0x6060 (modes of operation) naming a mode that 0x6502 does not list, with
+/// [`AbortCode::InvalidValue`]. Install with `od.set_validator(Some(cia402::validate_write))`.
+pub fn validate_write<const N: usize, const B: usize>(
+    od: &ObjectDictionary<N, B>,
+    desc: &ObjectDesc,
+    value: WriteValue<'_>,
+) -> Result<(), AbortCode> {
+    if (desc.index, desc.sub) != (0x6060, 0) {
+        return Ok(());
+    }
+    let WriteValue::Scalar(Value::I8(raw)) = value else {
+        return Err(AbortCode::LengthMismatch);
+    };
+    let supported = od.read_u32(0x6502, 0).unwrap_or(0);
+    Drive402::new(supported, OperationMode::NoMode)
+        .check_mode(raw)
+        .map(|_| ())
+        .map_err(|_| AbortCode::InvalidValue)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -501,5 +525,26 @@ mod tests {
         );
         assert_eq!(d.set_mode(5), Err(Cia402Error::UnknownMode(5)));
         assert_eq!(d.mode(), OperationMode::CyclicSyncVelocity);
+    }
+
+    #[test]
+    fn od_validator_checks_modes_against_0x6502() {
+        use crate::od::Access;
+        static T: [ObjectDesc; 2] = [
+            ObjectDesc::value(0x6060, "Modes of operation", Access::Rw, Value::I8(8)),
+            ObjectDesc::value(
+                0x6502,
+                "Supported drive modes",
+                Access::Ro,
+                Value::U32(0x380),
+            ),
+        ];
+        let node = crate::cob::NodeId::new(1).unwrap();
+        let mut od = ObjectDictionary::<2, 0>::new(&T, node).unwrap();
+        od.set_validator(Some(validate_write));
+        assert_eq!(od.sdo_write(0x6060, 0, &[1]), Err(AbortCode::InvalidValue));
+        assert_eq!(od.sdo_write(0x6060, 0, &[5]), Err(AbortCode::InvalidValue));
+        assert_eq!(od.sdo_write(0x6060, 0, &[10]), Ok(()));
+        assert_eq!(od.read_i8(0x6060, 0), Ok(10));
     }
 }

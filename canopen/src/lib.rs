@@ -22,6 +22,22 @@
 //!   command, drain `poll_transmit` until `None` (frames in the order they must go on the
 //!   bus), then `poll_event` until `None`, then arm one timer at `poll_timeout()`.
 //!
+//! ## Modules
+//!
+//! | module | what |
+//! |---|---|
+//! | [`cob`] | node ids, COB-IDs of the predefined connection set, [`cob::classify`] |
+//! | [`nmt`] | NMT commands/states, [`nmt::NmtSlave`] with boot-up |
+//! | [`sync`] | [`sync::SyncProducer`] (period, counter), [`sync::SyncConsumer`] |
+//! | [`heartbeat`] | producer (0x1017), consumer for N nodes (0x1016) |
+//! | [`emcy`] | EMCY codes, error register, message codec, inhibit-time producer |
+//! | [`od`] | object dictionary: static descriptors + fixed value store, EDS iteration |
+//! | [`sdo`] | SDO server and client, expedited and segmented |
+//! | [`pdo`] | PDO parameters, mapping rules, packing, descriptor builders |
+//! | [`cia402`] | drive state machine, statusword, modes of operation |
+//! | [`slave`] | [`slave::SlaveNode`]: everything a drive runs, over one OD |
+//! | [`master`] | [`master::Master`]: NMT, SYNC, heartbeat/EMCY consumer, SDO clients, write plans |
+//!
 //! Wire formats follow CiA 301 exactly (COB-IDs of the predefined connection set in
 //! [`cob`], SDO aborts in [`AbortCode`], EMCY in [`emcy`], NMT in [`nmt`]).
 #![no_std]

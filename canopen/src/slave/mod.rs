@@ -199,6 +199,11 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
 
     // ---- commands ----
 
+    /// Set how long the SDO server waits inside a segmented transfer before aborting it.
+    pub fn set_sdo_timeout(&mut self, timeout: tether_hal::time::Duration) {
+        self.sdo.set_timeout(timeout);
+    }
+
     /// Finish initialisation: read the configuration, send boot-up, enter Pre-operational.
     pub fn boot(&mut self, now: Instant) {
         self.reload(now);
