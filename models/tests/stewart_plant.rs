@@ -93,7 +93,11 @@ fn saturation_and_end_stops_are_reported() {
     assert_eq!(r.voltage_clipped, 0b000101);
     assert_eq!(r.at_hard_stop, 0);
     let mut p = LeaderPlant::new(&rig);
-    // Full supply on every leg: the platform rises straight up into the upper stops.
+    // Start high (legs 0.309 m, 15 mm below the stops; above the paper's box, which the
+    // plant does not enforce) to keep the test short. Full supply on every leg: the
+    // platform rises straight up into the upper stops.
+    p.set_state(Pose::new(0.0, 0.0, 0.065, 0.0, 0.0, 0.0), PoseRate::zeros());
+    assert!(p.axis_position(0) < rig.actuator.max_length_m - 0.01);
     let mut first_stop = None;
     for n in 0..40_000 {
         let r = p.step(&[24.0; 6], DT_S);
