@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Vector6;
 use tether_models::plant::Plant;
-use tether_models::puma::{dls_solve, Damping, FollowerPlant, FollowerRig};
+use tether_models::puma::{Damping, FollowerPlant, FollowerRig};
 
 struct Counting;
 
@@ -53,7 +53,7 @@ fn plant_steps_and_dls_do_not_allocate() {
         acc += f64::from(r.at_hard_stop) + plant.energy_j() * 1e-9;
         let q = Vector6::from_fn(|i, _| plant.axis_position(i));
         let j = chain.jacobian(&q);
-        let qd = dls_solve(&j, damping.lambda(&j), &twist).unwrap_or_default();
+        let qd = damping.solve(&j, &twist).map(|s| s.qd).unwrap_or_default();
         acc += qd[k % 6] * 1e-12;
     }
     let after = ALLOCATIONS.load(Ordering::Relaxed);

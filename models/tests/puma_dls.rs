@@ -110,3 +110,33 @@ fn the_dls_solution_minimises_the_damped_cost() {
         assert!((via_inverse - qd).amax() < 1e-10);
     }
 }
+
+#[test]
+fn the_one_pass_adaptive_solve_matches_the_two_step_one() {
+    let c = chain();
+    let x = Vector6::new(0.3, -0.2, 0.1, 0.5, 0.4, -0.6);
+    let mut near = rest();
+    near[4] = 0.01;
+    for q in [rest(), near, wrist_singular()] {
+        let j = c.jacobian(&q);
+        let lambda = ADAPTIVE.lambda(&j);
+        let one = ADAPTIVE.solve(&j, &x).unwrap();
+        assert!(
+            (one.lambda - lambda).abs() < 1e-9 * ADAPTIVE_MAX,
+            "{} vs {lambda}",
+            one.lambda
+        );
+        let two = dls_solve(&j, lambda, &x).unwrap();
+        assert!(
+            (one.qd - two).amax() < 1e-6 * two.amax().max(1.0),
+            "{} vs {two}",
+            one.qd
+        );
+    }
+    assert_eq!(
+        ADAPTIVE.solve(&c.jacobian(&rest()), &x).unwrap().lambda,
+        0.0
+    );
+}
+
+const ADAPTIVE_MAX: f64 = 0.05;

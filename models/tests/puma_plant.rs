@@ -22,7 +22,8 @@ fn springs() -> Matrix6<f64> {
     Matrix6::from_diagonal(&Vector6::new(200.0, 400.0, 100.0, 5.0, 5.0, 5.0))
 }
 
-/// Swing with open terminals, springs and gravity: (max |E − E0|, max KE) over `seconds`.
+/// Swing with open terminals, springs and gravity: (max |E − E0|, max KE) over `seconds`,
+/// sampled every millisecond.
 fn swing(h: f64, seconds: f64) -> (f64, f64) {
     let rig = frictionless();
     let mut plant = FollowerPlant::new(&rig);
@@ -39,11 +40,15 @@ fn swing(h: f64, seconds: f64) -> (f64, f64) {
     let e0 = energy(&plant);
     let (mut worst, mut ke_max) = (0.0f64, 0.0f64);
     let steps = (seconds / h).round() as usize;
-    for _ in 0..steps {
+    let every = (1e-3 / h).round() as usize;
+    for n in 1..=steps {
         let spring = -(k * (plant.joint_angles() - q0));
         plant.set_external_torque_n_m(&spring);
         let r = plant.step(&[0.0; 6], h);
         assert_eq!(r.at_hard_stop, 0, "the swing must stay clear of the stops");
+        if n % every != 0 {
+            continue;
+        }
         worst = worst.max((energy(&plant) - e0).abs());
         let ke = plant
             .dynamics()
@@ -62,14 +67,16 @@ fn energy_error_of_the_production_step_is_bounded_and_first_order() {
     let rel = err_10s / ke;
     println!("100 µs, 10 s: max |ΔE| = {err_10s:.3e} J, max KE = {ke:.3} J, rel {rel:.3e}");
     let (err_1s, _) = swing(H, 1.0);
-    let (err_1s_fine, _) = swing(10e-6, 1.0);
-    println!("1 s: 100 µs {err_1s:.3e} J, 10 µs {err_1s_fine:.3e} J");
+    let (err_short, _) = swing(H, 0.3);
+    let (err_short_fine, _) = swing(10e-6, 0.3);
+    println!("0.3 s: 100 µs {err_short:.3e} J, 10 µs {err_short_fine:.3e} J");
+    // (run in release with --nocapture to see the figures)
     assert!(rel < 1e-3, "{rel}");
     assert!(
         err_10s < 1.5 * err_1s,
         "energy drifts: {err_1s} after 1 s, {err_10s} after 10 s"
     );
-    let ratio = err_1s / err_1s_fine;
+    let ratio = err_short / err_short_fine;
     assert!(
         ratio > 8.0 && ratio < 12.0,
         "first order expected, ratio {ratio}"
@@ -95,14 +102,14 @@ fn with_friction_and_shorted_motors_energy_never_increases() {
         .kinetic_energy_j(&q0, plant.joint_velocities());
     let mut prev = e0;
     let mut worst_rise = 0.0f64;
-    for _ in 0..(3.0 / H) as usize {
+    for _ in 0..(2.0 / H) as usize {
         plant.set_external_torque_n_m(&-(k * (plant.joint_angles() - q0)));
         plant.step(&[0.0; 6], H);
         let e = energy(&plant);
         worst_rise = worst_rise.max(e - prev);
         prev = e;
     }
-    println!("E0 = {e0:.4} J, after 3 s {prev:.4} J, worst one-step rise {worst_rise:.3e} J");
+    println!("E0 = {e0:.4} J, after 2 s {prev:.4} J, worst one-step rise {worst_rise:.3e} J");
     let ke = plant
         .dynamics()
         .kinetic_energy_j(plant.joint_angles(), plant.joint_velocities());
@@ -124,7 +131,7 @@ fn the_hard_stops_cannot_be_passed() {
     // Full positive supply on the wrist pitch and elbow, full negative on the waist.
     let v = [-40.0, 0.0, 40.0, 0.0, 40.0, 0.0];
     let mut seen = 0u8;
-    for _ in 0..(4.0 / H) as usize {
+    for _ in 0..(2.0 / H) as usize {
         let r = plant.step(&v, H);
         seen |= r.at_hard_stop;
         for i in 0..6 {

@@ -94,6 +94,50 @@ fn ramp(lambda_max: f64, measure: f64, threshold: f64) -> f64 {
     }
 }
 
+/// A damped solution `q̇ = J* ẋ` with the damping used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DlsSolution {
+    /// Joint rates, rad/s.
+    pub qd: Vector6<f64>,
+    /// The λ applied.
+    pub lambda: f64,
+}
+
+impl Damping {
+    /// `q̇ = J* ẋ` with λ from this law, in one pass: for [`Damping::Manipulability`] the
+    /// Cholesky factor of JᵀJ gives `w = Π Lᵢᵢ = |det J|`, and it is reused when λ = 0, so
+    /// the adaptive law costs no more than a fixed λ away from singularities.
+    pub fn solve(&self, j: &Matrix6<f64>, twist: &Vector6<f64>) -> Result<DlsSolution, DlsError> {
+        let jt = j.transpose();
+        let rhs = jt * twist;
+        let lambda = match *self {
+            Damping::Manipulability { lambda_max, w0 } => {
+                let a = jt * j;
+                if let Some(chol) = Cholesky::new(a) {
+                    let l = chol.l_dirty();
+                    let w: f64 = (0..6).map(|i| l[(i, i)]).product();
+                    let lambda = ramp(lambda_max, w, w0);
+                    if lambda == 0.0 {
+                        return Ok(DlsSolution {
+                            qd: chol.solve(&rhs),
+                            lambda,
+                        });
+                    }
+                    lambda
+                } else {
+                    lambda_max
+                }
+            }
+            _ => self.lambda(j),
+        };
+        let chol = normal_matrix(j, &jt, lambda)?;
+        Ok(DlsSolution {
+            qd: chol.solve(&rhs),
+            lambda,
+        })
+    }
+}
+
 /// `J* = (JᵀJ + λ²I)⁻¹ Jᵀ` (eq. 77).
 pub fn dls_inverse(j: &Matrix6<f64>, lambda: f64) -> Result<Matrix6<f64>, DlsError> {
     let jt = j.transpose();

@@ -29,7 +29,7 @@ pub mod plant;
 mod spatial;
 
 pub use dh::{DhChain, DhLink, JointMap, JointRange};
-pub use dls::{dls_inverse, dls_solve, manipulability, Damping, DlsError};
+pub use dls::{dls_inverse, dls_solve, manipulability, Damping, DlsError, DlsSolution};
 pub use dynamics::{Configuration, DynamicsError, InertiaWarning, LinkInertial, PumaDynamics};
 pub use kinematics::{Frames, ToolPose};
 pub use params::{FollowerRig, JointDesc};
