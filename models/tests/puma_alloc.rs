@@ -48,7 +48,7 @@ fn plant_steps_and_dls_do_not_allocate() {
     let mut acc = 0.0;
     for k in 0..1000 {
         // Drive joint 5 into its stop on the way, so the impact path is covered too.
-        let v = [3.0, -3.0, 2.0, 1.0, 40.0, -1.0];
+        let v = [3.0, -3.0, 2.0, 1.0, 48.0, -1.0];
         let r = plant.step(&v, 100e-6);
         acc += f64::from(r.at_hard_stop) + plant.energy_j() * 1e-9;
         let q = Vector6::from_fn(|i, _| plant.axis_position(i));

@@ -129,7 +129,7 @@ fn the_hard_stops_cannot_be_passed() {
     let chain = rig.chain();
     let mut plant = FollowerPlant::new(&rig);
     // Full positive supply on the wrist pitch and elbow, full negative on the waist.
-    let v = [-40.0, 0.0, 40.0, 0.0, 40.0, 0.0];
+    let v = [-48.0, 0.0, 48.0, 0.0, 48.0, 0.0];
     let mut seen = 0u8;
     for _ in 0..(2.0 / H) as usize {
         let r = plant.step(&v, H);
@@ -196,4 +196,7 @@ fn motor_side_readings_follow_the_gears() {
     }
     assert!((plant.time_s() - 0.1).abs() < 1e-9);
     assert!(plant.current_a(6).is_nan());
+    // Beyond the supply the voltage is clipped and the step says which axes.
+    let r = plant.step(&[60.0, 0.0, -60.0, 0.0, 0.0, 0.0], H);
+    assert_eq!(r.voltage_clipped, 0b101);
 }

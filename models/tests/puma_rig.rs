@@ -39,7 +39,7 @@ fn a_misspelt_or_missing_key_is_refused_naming_it() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("unknown field `gear_ration`"), "{err}");
-    let bad = text.replacen("supply_v = 40.0\n", "", 1);
+    let bad = text.replacen("supply_v = 48.0\n", "", 1);
     let err = from_toml_str::<FollowerRig>(&bad, Path::new("bad.toml"))
         .unwrap_err()
         .to_string();

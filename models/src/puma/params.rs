@@ -165,7 +165,7 @@ fn puma_motor(joint: usize) -> DcMotorParams {
 }
 
 impl FollowerRig {
-    /// The built-in rig: standard-frame Armstrong model, Table I motors, 40 V supply,
+    /// The built-in rig: standard-frame Armstrong model, Table I motors, 48 V supply,
     /// 56.5 mm tool, rest pose (0, 45, −150, 0, −60, 0)°. `rigs/follower.toml` holds the
     /// same numbers (a test keeps them equal).
     pub fn standard() -> Self {
@@ -190,7 +190,7 @@ impl FollowerRig {
             }
         });
         FollowerRig {
-            supply_v: 40.0,
+            supply_v: 48.0,
             gravity_m_s2: 9.81,
             stiction_band_motor_rad_s: 0.1,
             tool_offset_z_m: 0.0565,
