@@ -72,7 +72,9 @@ if [ "${1:-}" = --inside ]; then
 		check "candump sees an FD frame (BRS, 16 bytes) on vcan0" \
 			grep -qxE 'vcan0 123##[15]11223344556677889900AABBCCDDEEFF' <<<"$d0"
 		check "candump sees a classic frame on vcan1" grep -qxF 'vcan1 321#CAFE' <<<"$d1"
-		check "vcan0 and vcan1 are separate buses" test "$(grep -c 321 <<<"$d0")" = 0
+		# vcan0's dump stopped after its 2 frames; vcan1's frame, sent first, must not be one.
+		check "vcan0 and vcan1 are separate buses" \
+			test "$(grep -c '^vcan0 123#' <<<"$d0")/$(grep -c 321 <<<"$d0")" = 2/0
 		if [ "$r0" != 0 ] || [ "$r1" != 0 ]; then
 			notok "candump finished" "exit $r0/$r1; vcan0: $d0; vcan1: $d1"
 		fi
