@@ -84,6 +84,40 @@ impl CanMsg {
     }
 }
 
+/// `CanMsg` is itself a (classic, standard-id, data-only) `embedded_can::Frame`, so cores
+/// can be wired to each other directly in tests and in-process simulation.
+impl Frame for CanMsg {
+    fn new(id: impl Into<tether_hal::can::Id>, data: &[u8]) -> Option<Self> {
+        CanMsg::new(standard_raw(id.into())?, data)
+    }
+
+    /// CANopen cores use no remote frames.
+    fn new_remote(_id: impl Into<tether_hal::can::Id>, _dlc: usize) -> Option<Self> {
+        None
+    }
+
+    fn is_extended(&self) -> bool {
+        false
+    }
+
+    fn is_remote_frame(&self) -> bool {
+        false
+    }
+
+    fn id(&self) -> tether_hal::can::Id {
+        // Invariant: `id` is at most 0x7FF by construction.
+        tether_hal::can::Id::Standard(StandardId::new(self.id).unwrap_or(StandardId::ZERO))
+    }
+
+    fn dlc(&self) -> usize {
+        self.len as usize
+    }
+
+    fn data(&self) -> &[u8] {
+        &self.data[..self.len as usize]
+    }
+}
+
 impl core::fmt::Debug for CanMsg {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         write!(f, "{:03X} [{}]", self.id, self.len)?;

@@ -12,5 +12,6 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 pub mod control;
+pub mod drive;
 #[cfg(feature = "std")]
 pub mod sim;

@@ -166,6 +166,16 @@ impl<A: SetDutyCycle, B: SetDutyCycle<Error = A::Error>> HBridge<A, B> {
         self.negative.set_duty_cycle_fully_off()
     }
 
+    /// The positive half-bridge channel.
+    pub fn positive(&self) -> &A {
+        &self.positive
+    }
+
+    /// The negative half-bridge channel.
+    pub fn negative(&self) -> &B {
+        &self.negative
+    }
+
     /// Give back the two channels.
     pub fn release(self) -> (A, B) {
         (self.positive, self.negative)

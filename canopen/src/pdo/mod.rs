@@ -71,7 +71,8 @@ impl PdoObject {
     /// The PDO object at `index`, for PDOs 1–4.
     pub const fn of(index: u16) -> Option<PdoObject> {
         let (base, off) = (index & 0xFF00, (index & 0xFF) as u8);
-        let Some(n) = PdoNum::new(off + 1) else {
+        // Any index reaches here (e.g. 0x60FF from an SDO write): no `off + 1` overflow.
+        let Some(n) = PdoNum::new(off.saturating_add(1)) else {
             return None;
         };
         match base {

@@ -288,3 +288,13 @@ fn transmission_type_codes() {
         MapEntry::new(0x6064, 0, 32)
     );
 }
+
+#[test]
+fn pdo_object_of_any_index_never_overflows() {
+    // Regression: 0x60FF (target velocity) made `off + 1` overflow.
+    for index in 0..=u16::MAX {
+        let _ = PdoObject::of(index);
+    }
+    assert_eq!(PdoObject::of(0x60FF), None);
+    assert_eq!(PdoObject::of(0x14FF), None);
+}

@@ -2,3 +2,4 @@
 //! the `tether-sim` process that run six drive firmwares per plant.
 
 pub mod peripherals;
+pub mod rig;

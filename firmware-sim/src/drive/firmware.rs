@@ -1,0 +1,601 @@
+//! [`DriveFirmware`]: one CiA 402 servo drive — CANopen slave, drive state machine, the
+//! cascade and the protection — over one [`Board`].
+//!
+//! Sans-I/O like the protocol cores: the caller feeds frames (`handle_frame`), wakes it at
+//! `poll_timeout` (`handle_timeout`), calls [`DriveFirmware::tick`] at the current-loop
+//! rate, and drains `poll_transmit` after each.
+//!
+//! Targets are read from the object dictionary at every tick, so synchronous RPDOs take
+//! effect at the SYNC that applies them (the node stores them then), and SDO or
+//! asynchronous writes at once. In CSP the position target is extrapolated between SYNCs
+//! with the velocity offset 0x60B1 (the host's feed-forward), so a 2 ms host cycle does not
+//! show up as a staircase in the 1 kHz position loop.
+
+use tether_canopen::cia402::{Drive402, OperationMode, State402};
+use tether_canopen::cob::PdoNum;
+use tether_canopen::nmt::NmtState;
+use tether_canopen::od::Value;
+use tether_canopen::slave::{Event, SlaveNode};
+use tether_canopen::{AbortCode, NodeId};
+use tether_hal::can::Frame;
+use tether_hal::Instant;
+
+use super::board::Board;
+use super::faults::{Fault, FaultMonitor};
+use super::objects::{DriveDictionary, DRIVE_OBJECTS, ENTRIES, SUPPORTED_MODES};
+use super::params::DriveParams;
+use crate::control::{Cascade, LagParams, Measurement, PidGains, Setpoint, Stage};
+
+/// Why a drive could not be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FirmwareError {
+    /// The object dictionary refused a parameter (index, sub, abort code).
+    Parameter(u16, u8, AbortCode),
+    /// The dictionary table itself is inconsistent (a build error of the firmware).
+    Dictionary,
+}
+
+impl core::fmt::Display for FirmwareError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            FirmwareError::Parameter(i, s, a) => {
+                write!(f, "parameter 0x{i:04X}:{s} refused: {a:?}")
+            }
+            FirmwareError::Dictionary => f.write_str("the object dictionary table is invalid"),
+        }
+    }
+}
+
+/// One drive's firmware.
+pub struct DriveFirmware<B: Board> {
+    node: SlaveNode<ENTRIES, 0>,
+    drive: Drive402,
+    cascade: Cascade,
+    board: B,
+    params: DriveParams,
+    monitor: FaultMonitor,
+    // Encoder unwrapping: the counter wraps at 2³², the position does not.
+    last_raw_count: Option<u32>,
+    position_counts: i64,
+    // Time of the last SYNC: the CSP extrapolation origin.
+    sync_time: Instant,
+    // Speed reference of a running quick-stop / halt / fault-reaction ramp, rad/s.
+    ramp_speed_rad_s: Option<f32>,
+    last_statusword: u16,
+    // Host-loss quick stops end in Switch on disabled (option-2 behaviour) whatever 0x605A
+    // says, so that stale enable commands from a zombie host cannot re-enable the drive.
+    host_lost: bool,
+    fault: Option<Fault>,
+}
+
+impl<B: Board> DriveFirmware<B> {
+    /// A drive with node id `node` and its parameters, over `board`, not yet booted.
+    pub fn new(node: NodeId, params: DriveParams, board: B) -> Result<Self, FirmwareError> {
+        let mut od =
+            DriveDictionary::new(&DRIVE_OBJECTS, node).map_err(|_| FirmwareError::Dictionary)?;
+        od.set_validator(Some(tether_canopen::cia402::validate_write));
+        let mut fw = DriveFirmware {
+            node: SlaveNode::new(od),
+            drive: Drive402::new(SUPPORTED_MODES, OperationMode::CyclicSyncPosition),
+            cascade: Cascade::new(params.cascade),
+            board,
+            params,
+            monitor: FaultMonitor::default(),
+            last_raw_count: None,
+            position_counts: 0,
+            sync_time: Instant::ZERO,
+            ramp_speed_rad_s: None,
+            last_statusword: 0,
+            host_lost: false,
+            fault: None,
+        };
+        fw.store_parameters()?;
+        Ok(fw)
+    }
+
+    // ---- getters ----
+
+    /// The CANopen node.
+    pub fn node(&self) -> &SlaveNode<ENTRIES, 0> {
+        &self.node
+    }
+
+    /// The CiA 402 state.
+    pub fn state(&self) -> State402 {
+        self.drive.state()
+    }
+
+    /// The statusword as last published.
+    pub fn statusword(&self) -> u16 {
+        self.last_statusword
+    }
+
+    /// The fault that put the drive in Fault, if any.
+    pub fn fault(&self) -> Option<Fault> {
+        self.fault
+    }
+
+    /// Unwrapped encoder position, counts.
+    pub fn position_counts(&self) -> i64 {
+        self.position_counts
+    }
+
+    /// The hardware.
+    pub fn board(&self) -> &B {
+        &self.board
+    }
+
+    /// The hardware, for the simulator to couple it to the plant.
+    pub fn board_mut(&mut self) -> &mut B {
+        &mut self.board
+    }
+
+    /// The parameters the drive was flashed with.
+    pub fn params(&self) -> &DriveParams {
+        &self.params
+    }
+
+    // ---- input ----
+
+    /// Boot: boot-up message, Pre-operational, CiA 402 to Switch on disabled.
+    pub fn boot(&mut self, now: Instant) {
+        self.node.boot(now);
+        self.drive = Drive402::new(SUPPORTED_MODES, OperationMode::CyclicSyncPosition);
+        self.drive.set_quick_stop_option(self.od_i16(0x605A, 6));
+        self.drive.init_done();
+        self.process_events(now);
+        self.publish_status(now);
+    }
+
+    /// Feed a received frame.
+    pub fn handle_frame<F: Frame>(&mut self, now: Instant, frame: &F) {
+        self.node.handle_frame(now, frame);
+        self.process_events(now);
+        self.publish_status(now);
+    }
+
+    /// Wake up at or after [`Self::poll_timeout`].
+    pub fn handle_timeout(&mut self, now: Instant) {
+        self.node.handle_timeout(now);
+        self.process_events(now);
+        self.publish_status(now);
+    }
+
+    /// One current-loop period: sample, protect, control, actuate.
+    pub fn tick(&mut self, now: Instant) {
+        let raw = self.board.encoder_count();
+        let current_a = self.board.current_a();
+        let supply_v = self.board.supply_v();
+        let (Ok(raw), Ok(current_a), Ok(supply_v)) = (raw, current_a, supply_v) else {
+            self.enter_fault(now, Fault::Sensor);
+            self.actuate(Stage::Off, &Setpoint::default(), 0.0, 0.0);
+            self.publish_status(now);
+            return;
+        };
+        if let Some(last) = self.last_raw_count {
+            // Two's-complement difference of the wrapping counter.
+            self.position_counts += i64::from(raw.wrapping_sub(last) as i32);
+        }
+        self.last_raw_count = Some(raw);
+        let m = Measurement {
+            position_counts: self.position_counts,
+            current_a,
+            supply_v,
+        };
+
+        let (stage, setpoint) = self.plan(now);
+        let speed_ref = self.cascade_speed_ref(stage, &setpoint);
+        if let Some(f) = self.monitor.check(
+            now,
+            &self.params,
+            stage,
+            &m,
+            setpoint.position_counts,
+            speed_ref,
+            self.cascade.speed_estimate_rad_s(),
+        ) {
+            self.enter_fault(now, f);
+        }
+        let (stage, setpoint) = if self.fault.is_some() {
+            self.plan(now)
+        } else {
+            (stage, setpoint)
+        };
+        let out = self.actuate(stage, &setpoint, current_a, supply_v);
+        self.drive.flags.internal_limit = out != 0;
+        self.write_actuals(&m);
+        self.publish_status(now);
+    }
+
+    // ---- output ----
+
+    /// The next frame to send.
+    pub fn poll_transmit<F: Frame>(&mut self) -> Option<F> {
+        self.node.poll_transmit()
+    }
+
+    /// When to call [`Self::handle_timeout`].
+    pub fn poll_timeout(&self) -> Option<Instant> {
+        self.node.poll_timeout()
+    }
+
+    // ---- internals ----
+
+    fn od(&mut self) -> &mut DriveDictionary {
+        self.node.od_mut()
+    }
+
+    fn od_i16(&self, index: u16, default: i16) -> i16 {
+        self.node.od().read_i16(index, 0).unwrap_or(default)
+    }
+
+    fn rad_per_count(&self) -> f32 {
+        self.params.cascade.rad_per_count()
+    }
+
+    /// Write the flashed parameters into the dictionary (boot and NMT reset node).
+    fn store_parameters(&mut self) -> Result<(), FirmwareError> {
+        let p = self.params;
+        let c = p.cascade;
+        let counts_per_rad = 1.0 / self.rad_per_count();
+        let rated_torque_mnm = p.motor.torque_constant_n_m_per_a * p.motor.rated_current_a * 1000.0;
+        let mut writes: [(u16, u8, Value); 33] = [
+            (0x1017, 0, Value::U16(p.heartbeat_ms)),
+            (0x2000, 1, Value::F32(c.current.kp)),
+            (0x2000, 2, Value::F32(c.current.ki)),
+            (0x2000, 3, Value::F32(c.current.kd)),
+            (0x2000, 4, Value::F32(c.current.derivative_filter_s)),
+            (0x2000, 5, Value::F32(c.current.output_limit)),
+            (0x2001, 1, Value::F32(c.speed.kp)),
+            (0x2001, 2, Value::F32(c.speed.ki)),
+            (0x2001, 3, Value::F32(c.speed.kd)),
+            (0x2001, 4, Value::F32(c.speed.derivative_filter_s)),
+            (0x2001, 5, Value::F32(c.speed.output_limit)),
+            (0x2002, 1, Value::F32(c.position.kp)),
+            (0x2002, 2, Value::F32(c.position.ki)),
+            (0x2002, 3, Value::F32(c.position.kd)),
+            (0x2002, 4, Value::F32(c.position.derivative_filter_s)),
+            (0x2002, 5, Value::F32(c.position.output_limit)),
+            (0x2003, 1, Value::U8(c.lag.is_some() as u8)),
+            (0x2003, 2, Value::F32(c.lag.map_or(0.0, |l| l.t1_s))),
+            (0x2003, 3, Value::F32(c.lag.map_or(0.0, |l| l.t2_s))),
+            (
+                0x2004,
+                1,
+                Value::U32((c.current_period_s * 1e6 + 0.5) as u32),
+            ),
+            (0x2004, 2, Value::U16(c.speed_divider)),
+            (0x2004, 3, Value::U16(c.position_divider)),
+            (0x2005, 1, Value::U32(c.counts_per_revolution)),
+            (0x2006, 1, Value::F32(p.protection.over_current_trip_a)),
+            (0x2006, 2, Value::F32(p.protection.supply_min_v)),
+            (0x2006, 3, Value::F32(p.protection.supply_max_v)),
+            (0x2007, 1, Value::F32(c.speed_filter_s)),
+            (0x2007, 2, Value::F32(c.back_emf_feedforward_v_s_per_rad)),
+            (0x2007, 3, Value::F32(p.motor.torque_constant_n_m_per_a)),
+            (
+                0x6065,
+                0,
+                Value::U32((p.protection.following_error_window_rad * counts_per_rad) as u32),
+            ),
+            (
+                0x6066,
+                0,
+                Value::U16(p.protection.following_error_timeout_ms),
+            ),
+            (
+                0x6075,
+                0,
+                Value::U32(((p.motor.rated_current_a * 1000.0) as u32).max(1)),
+            ),
+            (0x6076, 0, Value::U32((rated_torque_mnm as u32).max(1))),
+        ];
+        let decel = (p.protection.quick_stop_deceleration_rad_s2 * counts_per_rad) as u32;
+        let max_rpm = (c.position.output_limit * 60.0 / core::f32::consts::TAU) as u32;
+        for (index, sub, v) in writes.iter_mut().map(|w| *w).chain([
+            (0x6085, 0, Value::U32(decel)),
+            (0x6080, 0, Value::U32(max_rpm)),
+        ]) {
+            self.od()
+                .set(index, sub, v)
+                .map_err(|a| FirmwareError::Parameter(index, sub, a))?;
+        }
+        self.node.reload(Instant::ZERO);
+        Ok(())
+    }
+
+    /// Re-read tuning from the dictionary into the cascade (after SDO writes).
+    fn load_tuning(&mut self) {
+        let od = self.node.od();
+        let f = |i: u16, s: u8| od.read_f32(i, s).unwrap_or(0.0);
+        let pid = |i: u16| PidGains {
+            kp: f(i, 1),
+            ki: f(i, 2),
+            kd: f(i, 3),
+            derivative_filter_s: f(i, 4),
+            output_limit: f(i, 5),
+        };
+        let lag =
+            (od.read_u8(0x2003, 1).unwrap_or(0) != 0 && f(0x2003, 3) > 0.0).then(|| LagParams {
+                t1_s: f(0x2003, 2),
+                t2_s: f(0x2003, 3),
+            });
+        let (current, speed, position) = (pid(0x2000), pid(0x2001), pid(0x2002));
+        self.cascade.set_tuning(current, speed, position, lag);
+        self.params.cascade = *self.cascade.config();
+        self.params.protection.over_current_trip_a = f(0x2006, 1);
+        self.params.protection.supply_min_v = f(0x2006, 2);
+        self.params.protection.supply_max_v = f(0x2006, 3);
+    }
+
+    fn process_events(&mut self, now: Instant) {
+        while let Some(e) = self.node.poll_event() {
+            match e {
+                Event::ObjectWritten { addr } => match addr.index {
+                    0x6040 => self.apply_controlword(now),
+                    0x6060 => {
+                        let raw = self.node.od().read_i8(0x6060, 0).unwrap_or(0);
+                        // The validator already refused unsupported modes.
+                        let _ = self.drive.set_mode(raw);
+                        let mode = self.drive.mode() as i8;
+                        let _ = self.od().write_i8(0x6061, 0, mode);
+                    }
+                    0x605A => {
+                        let code = self.od_i16(0x605A, 6);
+                        self.drive.set_quick_stop_option(code);
+                    }
+                    0x2000..=0x2007 => self.load_tuning(),
+                    _ => {}
+                },
+                Event::RpdoApplied { .. } => self.apply_controlword(now),
+                Event::Sync { .. } => self.sync_time = now,
+                Event::Heartbeat(tether_canopen::heartbeat::HeartbeatEvent::HeartbeatLost {
+                    ..
+                }) => {
+                    self.host_lost_quick_stop();
+                }
+                Event::NmtStateChanged {
+                    from: NmtState::Operational,
+                    ..
+                } => {
+                    // PDOs stop outside Operational: the drive must not keep following a
+                    // stale target.
+                    self.host_lost_quick_stop();
+                }
+                Event::ResetNode => {
+                    // Restore the stored parameters, then start the drive afresh.
+                    let _ = self.store_parameters();
+                    self.load_tuning();
+                    self.drive = Drive402::new(SUPPORTED_MODES, OperationMode::CyclicSyncPosition);
+                    self.drive.set_quick_stop_option(self.od_i16(0x605A, 6));
+                    self.drive.init_done();
+                    self.fault = None;
+                    self.ramp_speed_rad_s = None;
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn host_lost_quick_stop(&mut self) {
+        if self.drive.state() == State402::OperationEnabled {
+            self.host_lost = true;
+            // Controlword "quick stop" (bit 2 low): transition 11.
+            self.drive.handle_controlword(0x0002);
+        }
+    }
+
+    fn apply_controlword(&mut self, now: Instant) {
+        let cw = self.node.od().read_u16(0x6040, 0).unwrap_or(0);
+        let before = self.drive.state();
+        if let Some(t) = self.drive.handle_controlword(cw) {
+            if t.to == State402::OperationEnabled {
+                self.host_lost = false;
+                // Start from where the motor is: no jump to a stale target.
+                self.cascade = Cascade::new(self.params.cascade);
+                self.monitor = FaultMonitor::default();
+                let here = self.position_counts as i32;
+                let _ = self.od().write_i32(0x607A, 0, here);
+            }
+            if before == State402::Fault && t.to == State402::SwitchOnDisabled {
+                self.fault = None;
+                self.node.clear_errors(now);
+                let _ = self.od().write_u16(0x603F, 0, 0);
+            }
+        }
+    }
+
+    /// What to run this tick, from the state, the mode and the targets.
+    fn plan(&mut self, now: Instant) -> (Stage, Setpoint) {
+        let od = self.node.od();
+        let counts_per_rad = 1.0 / self.rad_per_count();
+        let decel = self
+            .params
+            .protection
+            .quick_stop_deceleration_rad_s2
+            .max(1.0);
+        let dt = self.params.cascade.current_period_s;
+        let ramp = |speed: f32| {
+            let step = decel * dt;
+            if speed.abs() <= step {
+                0.0
+            } else {
+                speed - step * speed.signum()
+            }
+        };
+        match self.drive.state() {
+            State402::OperationEnabled if self.drive.halt() => {
+                let v = ramp(
+                    self.ramp_speed_rad_s
+                        .unwrap_or(self.cascade.speed_estimate_rad_s()),
+                );
+                self.ramp_speed_rad_s = Some(v);
+                (
+                    Stage::Speed,
+                    Setpoint {
+                        speed_rad_s: v,
+                        ..Setpoint::default()
+                    },
+                )
+            }
+            State402::OperationEnabled => {
+                self.ramp_speed_rad_s = None;
+                match self.drive.mode() {
+                    OperationMode::CyclicSyncVelocity => {
+                        let v = od.read_i32(0x60FF, 0).unwrap_or(0) as f32 / counts_per_rad;
+                        (
+                            Stage::Speed,
+                            Setpoint {
+                                speed_rad_s: v,
+                                ..Setpoint::default()
+                            },
+                        )
+                    }
+                    OperationMode::CyclicSyncTorque => {
+                        let per_mille = od.read_i16(0x6071, 0).unwrap_or(0) as f32
+                            + od.read_i16(0x60B2, 0).unwrap_or(0) as f32;
+                        let i = per_mille / 1000.0 * self.params.motor.rated_current_a;
+                        (
+                            Stage::Current,
+                            Setpoint {
+                                current_a: i,
+                                ..Setpoint::default()
+                            },
+                        )
+                    }
+                    _ => {
+                        let target = od.read_i32(0x607A, 0).unwrap_or(0);
+                        let offset = od.read_i32(0x60B1, 0).unwrap_or(0);
+                        let since_sync = (now - self.sync_time).as_secs_f32().min(0.1);
+                        let (lo, hi) = (
+                            od.read_i32(0x607D, 1).unwrap_or(i32::MIN),
+                            od.read_i32(0x607D, 2).unwrap_or(i32::MAX),
+                        );
+                        let p = i64::from(target) + (offset as f32 * since_sync) as i64;
+                        let p = p.clamp(i64::from(lo), i64::from(hi));
+                        let v = offset as f32 / counts_per_rad;
+                        (
+                            Stage::Position,
+                            Setpoint {
+                                position_counts: p,
+                                speed_rad_s: v,
+                                current_a: 0.0,
+                            },
+                        )
+                    }
+                }
+            }
+            State402::QuickStopActive => {
+                let v = ramp(
+                    self.ramp_speed_rad_s
+                        .unwrap_or(self.cascade.speed_estimate_rad_s()),
+                );
+                self.ramp_speed_rad_s = Some(v);
+                if v == 0.0 && self.cascade.speed_estimate_rad_s().abs() < 0.05 * decel * 0.01 + 1.0
+                {
+                    if self.host_lost {
+                        // Ramp done: disable voltage (transition 12).
+                        self.drive.handle_controlword(0x0000);
+                        self.ramp_speed_rad_s = None;
+                        return (Stage::Off, Setpoint::default());
+                    }
+                    self.drive.quick_stop_done();
+                }
+                (
+                    Stage::Speed,
+                    Setpoint {
+                        speed_rad_s: v,
+                        ..Setpoint::default()
+                    },
+                )
+            }
+            State402::FaultReactionActive => {
+                let rampable = matches!(self.fault, Some(f) if f.allows_ramp());
+                let v = ramp(
+                    self.ramp_speed_rad_s
+                        .unwrap_or(self.cascade.speed_estimate_rad_s()),
+                );
+                self.ramp_speed_rad_s = Some(v);
+                if !rampable || (v == 0.0 && self.cascade.speed_estimate_rad_s().abs() < 1.0) {
+                    self.drive.fault_reaction_done();
+                    self.ramp_speed_rad_s = None;
+                    return (Stage::Off, Setpoint::default());
+                }
+                (
+                    Stage::Speed,
+                    Setpoint {
+                        speed_rad_s: v,
+                        ..Setpoint::default()
+                    },
+                )
+            }
+            _ => {
+                self.ramp_speed_rad_s = None;
+                (Stage::Off, Setpoint::default())
+            }
+        }
+    }
+
+    fn cascade_speed_ref(&self, stage: Stage, sp: &Setpoint) -> f32 {
+        match stage {
+            Stage::Speed => sp.speed_rad_s,
+            Stage::Position => sp.speed_rad_s,
+            _ => 0.0,
+        }
+    }
+
+    fn actuate(&mut self, stage: Stage, sp: &Setpoint, current_a: f32, supply_v: f32) -> u8 {
+        let m = Measurement {
+            position_counts: self.position_counts,
+            current_a,
+            supply_v,
+        };
+        let out = self.cascade.tick(stage, sp, &m);
+        self.board.enable_bridge(stage != Stage::Off);
+        self.board
+            .set_duty(if stage == Stage::Off { 0.0 } else { out.duty });
+        out.saturation
+    }
+
+    fn enter_fault(&mut self, now: Instant, fault: Fault) {
+        if self.fault.is_some() {
+            return;
+        }
+        self.fault = Some(fault);
+        self.drive.fault();
+        let code = fault.emcy_code();
+        let _ = self.od().write_u16(0x603F, 0, code as u16);
+        self.node
+            .signal_error(now, code, fault.manufacturer_bytes());
+    }
+
+    fn write_actuals(&mut self, m: &Measurement) {
+        let counts_per_rad = 1.0 / self.rad_per_count();
+        let rated_a = self.params.motor.rated_current_a.max(1e-6);
+        let per_mille = |x: f32| (x * 1000.0).clamp(i16::MIN as f32, i16::MAX as f32) as i16;
+        let v = self.cascade.speed_estimate_rad_s() * counts_per_rad;
+        let i = per_mille(m.current_a / rated_a);
+        let od = self.od();
+        // 0x6064 is INTEGER32: the unwrapped position wraps there like on any drive.
+        let _ = od.write_i32(0x6064, 0, m.position_counts as i32);
+        let _ = od.write_i32(0x606C, 0, v as i32);
+        let _ = od.write_i16(0x6078, 0, i);
+        let _ = od.write_i16(0x6077, 0, i); // torque ∝ current: same ‰ of rated
+        let _ = od.write_u32(0x6079, 0, (m.supply_v.max(0.0) * 1000.0) as u32);
+    }
+
+    fn publish_status(&mut self, now: Instant) {
+        self.drive.flags.voltage_enabled = self.fault != Some(Fault::Supply);
+        self.drive.flags.oms13 = self.monitor.following_error_active();
+        let sw = self.drive.statusword();
+        let _ = self.od().write_u16(0x6041, 0, sw);
+        let mode = self.drive.mode() as i8;
+        let _ = self.od().write_i8(0x6061, 0, mode);
+        if sw != self.last_statusword {
+            self.last_statusword = sw;
+            for n in PdoNum::ALL {
+                self.node.trigger_tpdo(now, n);
+            }
+        }
+    }
+}

@@ -1,0 +1,343 @@
+//! The drive's object dictionary: one static table, the single source of truth for what the
+//! firmware serves over SDO, what PDOs may map, and the EDS file generated from it.
+//!
+//! Units on the bus (CiA 402 conventions; the host's unit scaling reads the rated values):
+//! - position (0x6064, 0x607A, 0x6065, 0x607D): encoder increments, motor side;
+//! - velocity (0x606C, 0x60FF, 0x60B1): increments per second, motor side; 0x6080 in rpm;
+//! - torque (0x6071, 0x6077, 0x60B2, 0x6072) in ‰ of the rated torque 0x6076 (mN·m);
+//! - current (0x6078, 0x6073) in ‰ of the rated current 0x6075 (mA);
+//! - DC link 0x6079 in mV;
+//! - manufacturer objects 0x2000–0x2007 (cascade tuning, timing, protection): REAL32 in SI
+//!   units on the motor side, named in each entry.
+//!
+//! Default PDO mapping follows CiA 402's habits (RPDO1 controlword + target position,
+//! TPDO1 statusword + position actual, …); the host remaps at bring-up to its own layout.
+
+use tether_canopen::cob::PdoNum;
+use tether_canopen::od::{self, Access, DefaultValue, ObjectCode, ObjectDesc, Value};
+use tether_canopen::pdo::{
+    rpdo_objects, tpdo_objects, MapEntry, COB_INVALID, RPDO_OBJECTS, TPDO_OBJECTS,
+};
+use tether_canopen::slave::{comm_objects, Identity, COMM_OBJECTS};
+
+/// CiA 402 device type: servo drive (0x0192 profile, type 0x0002).
+pub const DEVICE_TYPE: u32 = 0x0002_0192;
+
+/// Identity of the simulated drive. The vendor id spells "TETH": not a CiA-assigned id.
+pub const IDENTITY: Identity = Identity {
+    vendor_id: 0x5445_5448,
+    product_code: 0x0000_0402,
+    revision: 0x0001_0000,
+    serial: 0,
+};
+
+/// Producer heartbeat time at boot, ms.
+pub const DEFAULT_HEARTBEAT_MS: u16 = 100;
+
+/// Supported drive modes (0x6502): CSP (bit 7), CSV (bit 8), CST (bit 9).
+pub const SUPPORTED_MODES: u32 = (1 << 7) | (1 << 8) | (1 << 9);
+
+const fn map(index: u16, sub: u8, bits: u8) -> u32 {
+    MapEntry::new(index, sub, bits).raw()
+}
+
+/// Controlword 0x6040.
+pub const MAP_CONTROLWORD: u32 = map(0x6040, 0, 16);
+/// Statusword 0x6041.
+pub const MAP_STATUSWORD: u32 = map(0x6041, 0, 16);
+/// Position actual value 0x6064.
+pub const MAP_POSITION_ACTUAL: u32 = map(0x6064, 0, 32);
+/// Velocity actual value 0x606C.
+pub const MAP_VELOCITY_ACTUAL: u32 = map(0x606C, 0, 32);
+/// Torque actual value 0x6077.
+pub const MAP_TORQUE_ACTUAL: u32 = map(0x6077, 0, 16);
+/// Current actual value 0x6078.
+pub const MAP_CURRENT_ACTUAL: u32 = map(0x6078, 0, 16);
+/// Target position 0x607A.
+pub const MAP_TARGET_POSITION: u32 = map(0x607A, 0, 32);
+/// Target velocity 0x60FF.
+pub const MAP_TARGET_VELOCITY: u32 = map(0x60FF, 0, 32);
+/// Target torque 0x6071.
+pub const MAP_TARGET_TORQUE: u32 = map(0x6071, 0, 16);
+/// Velocity offset 0x60B1.
+pub const MAP_VELOCITY_OFFSET: u32 = map(0x60B1, 0, 32);
+
+const COMM: [ObjectDesc; COMM_OBJECTS] = comm_objects(DEVICE_TYPE, IDENTITY, DEFAULT_HEARTBEAT_MS);
+
+const R1: [ObjectDesc; RPDO_OBJECTS] = rpdo_objects(
+    PdoNum::P1,
+    DefaultValue::NodeIdPlus(0x200),
+    1,
+    &[MAP_CONTROLWORD, MAP_TARGET_POSITION],
+);
+const R2: [ObjectDesc; RPDO_OBJECTS] = rpdo_objects(
+    PdoNum::P2,
+    DefaultValue::NodeIdPlus(0x300),
+    1,
+    &[MAP_CONTROLWORD, MAP_TARGET_VELOCITY],
+);
+const R3: [ObjectDesc; RPDO_OBJECTS] = rpdo_objects(
+    PdoNum::P3,
+    DefaultValue::NodeIdPlus(COB_INVALID | 0x400),
+    1,
+    &[MAP_CONTROLWORD, MAP_TARGET_TORQUE],
+);
+const R4: [ObjectDesc; RPDO_OBJECTS] = rpdo_objects(
+    PdoNum::P4,
+    DefaultValue::NodeIdPlus(COB_INVALID | 0x500),
+    1,
+    &[MAP_VELOCITY_OFFSET],
+);
+const T1: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
+    PdoNum::P1,
+    DefaultValue::NodeIdPlus(0x180),
+    1,
+    0,
+    0,
+    &[MAP_STATUSWORD, MAP_POSITION_ACTUAL],
+);
+const T2: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
+    PdoNum::P2,
+    DefaultValue::NodeIdPlus(0x280),
+    1,
+    0,
+    0,
+    &[MAP_VELOCITY_ACTUAL, MAP_CURRENT_ACTUAL],
+);
+const T3: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
+    PdoNum::P3,
+    DefaultValue::NodeIdPlus(COB_INVALID | 0x380),
+    255,
+    0,
+    0,
+    &[MAP_TORQUE_ACTUAL],
+);
+const T4: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
+    PdoNum::P4,
+    DefaultValue::NodeIdPlus(COB_INVALID | 0x480),
+    255,
+    0,
+    0,
+    &[],
+);
+
+const fn rw(index: u16, name: &'static str, v: Value) -> ObjectDesc {
+    ObjectDesc::value(index, name, Access::Rw, v)
+}
+const fn ro(index: u16, name: &'static str, v: Value) -> ObjectDesc {
+    ObjectDesc::value(index, name, Access::Ro, v)
+}
+
+/// CiA 402 objects (defaults are placeholders: the firmware writes its parameters at boot).
+const PROFILE: [ObjectDesc; 28] = [
+    ro(0x603F, "Error code", Value::U16(0)).mappable(),
+    rw(0x6040, "Controlword", Value::U16(0)).mappable(),
+    ro(0x6041, "Statusword", Value::U16(0)).mappable(),
+    rw(0x605A, "Quick stop option code", Value::I16(6)).limits(Value::I16(0), Value::I16(8)),
+    rw(0x6060, "Modes of operation", Value::I8(8)).mappable(),
+    ro(0x6061, "Modes of operation display", Value::I8(8)).mappable(),
+    ro(0x6064, "Position actual value", Value::I32(0)).mappable(),
+    rw(0x6065, "Following error window", Value::U32(0)),
+    rw(0x6066, "Following error time out", Value::U16(50)),
+    ro(0x606C, "Velocity actual value", Value::I32(0)).mappable(),
+    rw(0x6071, "Target torque", Value::I16(0)).mappable(),
+    rw(0x6072, "Max torque", Value::U16(1000)),
+    rw(0x6073, "Max current", Value::U16(1000)),
+    rw(0x6075, "Motor rated current", Value::U32(1000)).limits(Value::U32(1), Value::U32(u32::MAX)),
+    rw(0x6076, "Motor rated torque", Value::U32(1000)).limits(Value::U32(1), Value::U32(u32::MAX)),
+    ro(0x6077, "Torque actual value", Value::I16(0)).mappable(),
+    ro(0x6078, "Current actual value", Value::I16(0)).mappable(),
+    ro(0x6079, "DC link circuit voltage", Value::U32(0)).mappable(),
+    rw(0x607A, "Target position", Value::I32(0)).mappable(),
+    ObjectDesc::highest_sub(0x607D, ObjectCode::Array, "Software position limit", 2),
+    ObjectDesc::member(
+        0x607D,
+        1,
+        ObjectCode::Array,
+        "Software position limit",
+        "Min position limit",
+        Access::Rw,
+        Value::I32(i32::MIN),
+    ),
+    ObjectDesc::member(
+        0x607D,
+        2,
+        ObjectCode::Array,
+        "Software position limit",
+        "Max position limit",
+        Access::Rw,
+        Value::I32(i32::MAX),
+    ),
+    rw(0x6080, "Max motor speed", Value::U32(20_000)),
+    rw(0x6085, "Quick stop deceleration", Value::U32(0)),
+    rw(0x60B1, "Velocity offset", Value::I32(0)).mappable(),
+    rw(0x60B2, "Torque offset", Value::I16(0)).mappable(),
+    rw(0x60FF, "Target velocity", Value::I32(0)).mappable(),
+    ObjectDesc::value(
+        0x6502,
+        "Supported drive modes",
+        Access::Const,
+        Value::U32(SUPPORTED_MODES),
+    ),
+];
+
+const fn gain(index: u16, sub: u8, object: &'static str, name: &'static str) -> ObjectDesc {
+    ObjectDesc::member(
+        index,
+        sub,
+        ObjectCode::Record,
+        object,
+        name,
+        Access::Rw,
+        Value::F32(0.0),
+    )
+}
+
+const fn pid(index: u16, object: &'static str, limit: &'static str) -> [ObjectDesc; 6] {
+    [
+        ObjectDesc::highest_sub(index, ObjectCode::Record, object, 5),
+        gain(index, 1, object, "Kp"),
+        gain(index, 2, object, "Ki per s"),
+        gain(index, 3, object, "Kd s"),
+        gain(index, 4, object, "Derivative filter s"),
+        gain(index, 5, object, limit),
+    ]
+}
+
+const CURRENT_LOOP: &str = "Current loop (A to V)";
+const SPEED_LOOP: &str = "Speed loop (rad/s to A)";
+const POSITION_LOOP: &str = "Position loop (rad to rad/s)";
+const LAG: &str = "Lag compensator (1+T1 s)/(1+T2 s)";
+const TIMING: &str = "Loop timing";
+const ENCODER: &str = "Encoder";
+const PROTECTION: &str = "Protection";
+const FEEDBACK: &str = "Feedback shaping";
+
+const LOOP_CURRENT: [ObjectDesc; 6] = pid(0x2000, CURRENT_LOOP, "Output limit V");
+const LOOP_SPEED: [ObjectDesc; 6] = pid(0x2001, SPEED_LOOP, "Output limit A");
+const LOOP_POSITION: [ObjectDesc; 6] = pid(0x2002, POSITION_LOOP, "Output limit rad per s");
+const LOOPS_CS: [ObjectDesc; 12] = od::concat(LOOP_CURRENT, LOOP_SPEED);
+const LOOPS: [ObjectDesc; 18] = od::concat(LOOPS_CS, LOOP_POSITION);
+
+const fn member(
+    index: u16,
+    sub: u8,
+    object: &'static str,
+    name: &'static str,
+    access: Access,
+    v: Value,
+) -> ObjectDesc {
+    ObjectDesc::member(index, sub, ObjectCode::Record, object, name, access, v)
+}
+
+/// Manufacturer objects 0x2003–0x2007.
+const MANUFACTURER: [ObjectDesc; 18] = [
+    ObjectDesc::highest_sub(0x2003, ObjectCode::Record, LAG, 3),
+    member(0x2003, 1, LAG, "Enabled", Access::Rw, Value::U8(0)).limits(Value::U8(0), Value::U8(1)),
+    member(0x2003, 2, LAG, "T1 s", Access::Rw, Value::F32(0.0)),
+    member(0x2003, 3, LAG, "T2 s", Access::Rw, Value::F32(0.0)),
+    ObjectDesc::highest_sub(0x2004, ObjectCode::Record, TIMING, 3),
+    member(
+        0x2004,
+        1,
+        TIMING,
+        "Current loop period us",
+        Access::Ro,
+        Value::U32(100),
+    ),
+    member(
+        0x2004,
+        2,
+        TIMING,
+        "Speed loop divider",
+        Access::Ro,
+        Value::U16(1),
+    ),
+    member(
+        0x2004,
+        3,
+        TIMING,
+        "Position loop divider",
+        Access::Ro,
+        Value::U16(1),
+    ),
+    ObjectDesc::highest_sub(0x2005, ObjectCode::Record, ENCODER, 1),
+    member(
+        0x2005,
+        1,
+        ENCODER,
+        "Counts per revolution",
+        Access::Ro,
+        Value::U32(4096),
+    ),
+    ObjectDesc::highest_sub(0x2006, ObjectCode::Record, PROTECTION, 3),
+    member(
+        0x2006,
+        1,
+        PROTECTION,
+        "Over-current trip A",
+        Access::Rw,
+        Value::F32(0.0),
+    ),
+    member(
+        0x2006,
+        2,
+        PROTECTION,
+        "Supply minimum V",
+        Access::Rw,
+        Value::F32(0.0),
+    ),
+    member(
+        0x2006,
+        3,
+        PROTECTION,
+        "Supply maximum V",
+        Access::Rw,
+        Value::F32(0.0),
+    ),
+    ObjectDesc::highest_sub(0x2007, ObjectCode::Record, FEEDBACK, 3),
+    member(
+        0x2007,
+        1,
+        FEEDBACK,
+        "Speed filter s",
+        Access::Rw,
+        Value::F32(0.0),
+    ),
+    member(
+        0x2007,
+        2,
+        FEEDBACK,
+        "Back-EMF feed-forward V s per rad",
+        Access::Rw,
+        Value::F32(0.0),
+    ),
+    member(
+        0x2007,
+        3,
+        FEEDBACK,
+        "Motor torque constant N m per A",
+        Access::Ro,
+        Value::F32(0.0),
+    ),
+];
+
+const R12: [ObjectDesc; 2 * RPDO_OBJECTS] = od::concat(R1, R2);
+const R34: [ObjectDesc; 2 * RPDO_OBJECTS] = od::concat(R3, R4);
+const T12: [ObjectDesc; 2 * TPDO_OBJECTS] = od::concat(T1, T2);
+const T34: [ObjectDesc; 2 * TPDO_OBJECTS] = od::concat(T3, T4);
+const PDOS_R: [ObjectDesc; 4 * RPDO_OBJECTS] = od::concat(R12, R34);
+const PDOS_T: [ObjectDesc; 4 * TPDO_OBJECTS] = od::concat(T12, T34);
+const PDOS: [ObjectDesc; PDOS_R.len() + PDOS_T.len()] = od::concat(PDOS_R, PDOS_T);
+const COMM_PDOS: [ObjectDesc; COMM.len() + PDOS.len()] = od::concat(COMM, PDOS);
+const VENDOR: [ObjectDesc; LOOPS.len() + MANUFACTURER.len()] = od::concat(LOOPS, MANUFACTURER);
+const DEVICE: [ObjectDesc; VENDOR.len() + PROFILE.len()] = od::concat(VENDOR, PROFILE);
+
+/// Number of entries in the drive's dictionary.
+pub const ENTRIES: usize = COMM_PDOS.len() + DEVICE.len();
+
+/// The drive's dictionary, sorted by (index, sub).
+pub static DRIVE_OBJECTS: [ObjectDesc; ENTRIES] = od::sorted(od::concat(COMM_PDOS, DEVICE));
+
+/// The drive's object dictionary type (no string or domain storage).
+pub type DriveDictionary = od::ObjectDictionary<ENTRIES, 0>;

@@ -1,0 +1,283 @@
+//! A simulated rig: one plant, six drive firmwares on its axes, coupled through the
+//! simulated peripherals, stepped at the physics rate.
+//!
+//! Each physics step: latch every sensor from the plant (encoder angle, armature current,
+//! supply), run every drive's current-loop tick, turn the bridge duties into terminal
+//! voltages, step the plant. Drives' protocol timers (heartbeat, SDO timeouts) fire at
+//! their deadlines inside the interval being simulated.
+//!
+//! The rig is sans-I/O too: frames in through [`SimRig::handle_frame`], frames out through
+//! [`SimRig::poll_transmit`], time through [`SimRig::advance_to`]. The lock-step and
+//! real-time runners in [`super::runner`] are the only places that know about buses and
+//! clocks.
+
+use tether_canopen::NodeId;
+use tether_hal::can::Frame;
+use tether_hal::peripheral::HBridge;
+use tether_hal::time::Duration;
+use tether_hal::Instant;
+use tether_models::plant::{Plant, StepReport};
+
+use super::peripherals::{SimCurrentSense, SimEncoder, SimPin, SimPwm, SimSupply};
+use crate::drive::{DriveFirmware, DriveParams, FirmwareError, HalBoard};
+
+/// The board of a simulated drive: HAL peripherals that are plain registers.
+pub type SimBoard = HalBoard<SimPwm, SimPwm, SimPin, SimEncoder, SimCurrentSense, SimSupply>;
+
+/// Faults the simulator can inject per axis (what a test asks of the hardware).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AxisFaults {
+    /// The drive stops answering and stops driving (power loss of its logic).
+    pub silent: bool,
+    /// The encoder counter freezes.
+    pub encoder_stuck: bool,
+    /// Added to the current sense reading, A (looks like an over-current).
+    pub current_offset_a: f32,
+}
+
+/// Settings of a simulated rig.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RigSettings {
+    /// Node ids of the six drives, in axis order.
+    pub node_ids: [u8; 6],
+    /// Physics (and current-loop) step, s.
+    pub physics_step_s: f64,
+    /// Supply voltage, V.
+    pub supply_v: f64,
+    /// Encoder counts per motor revolution.
+    pub counts_per_revolution: u32,
+    /// PWM timer resolution (steps of full duty).
+    pub pwm_steps: u16,
+    /// Current-sense full scale, A, and noise amplitude, A.
+    pub current_sense_full_scale_a: f32,
+    /// Uniform current-sense noise, ±A (0 for none).
+    pub current_noise_a: f32,
+}
+
+/// What a rig did since it started.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RigStats {
+    /// Physics steps taken.
+    pub steps: u64,
+    /// Steps in which some axis' voltage was clipped to the supply.
+    pub voltage_clipped_steps: u64,
+    /// Steps in which some axis sat at a hard stop.
+    pub hard_stop_steps: u64,
+    /// Largest |current| seen on any axis, A.
+    pub peak_current_a: f64,
+    /// Largest |terminal voltage| applied on any axis, V.
+    pub peak_voltage_v: f64,
+    /// Largest |motor speed| on any axis, rad/s.
+    pub peak_motor_speed_rad_s: f64,
+}
+
+/// One plant with six drives.
+pub struct SimRig<P: Plant> {
+    plant: P,
+    drives: Vec<DriveFirmware<SimBoard>>,
+    faults: [AxisFaults; 6],
+    settings: RigSettings,
+    time: Instant,
+    step: Duration,
+    stats: RigStats,
+    last_report: StepReport,
+}
+
+impl<P: Plant> SimRig<P> {
+    /// Build the rig: six drives flashed with `params`, sensors latched from the plant's
+    /// initial state, not yet booted.
+    pub fn new(
+        plant: P,
+        params: DriveParams,
+        settings: RigSettings,
+    ) -> Result<Self, FirmwareError> {
+        let mut drives = Vec::with_capacity(6);
+        for (axis, &id) in settings.node_ids.iter().enumerate() {
+            let node = NodeId::new(id).ok_or(FirmwareError::Parameter(
+                0x0000,
+                id,
+                tether_canopen::AbortCode::InvalidValue,
+            ))?;
+            let bridge = HBridge::new(
+                SimPwm::new(settings.pwm_steps),
+                SimPwm::new(settings.pwm_steps),
+            )
+            .map_err(|e| match e {})?;
+            let board = SimBoard {
+                bridge,
+                enable: SimPin::default(),
+                encoder: SimEncoder::new(settings.counts_per_revolution),
+                current: SimCurrentSense::new(
+                    settings.current_sense_full_scale_a,
+                    settings.current_noise_a,
+                    0x5EED_0000 + axis as u64,
+                ),
+                supply: SimSupply {
+                    voltage_v: settings.supply_v as f32,
+                },
+            };
+            let mut p = params;
+            p.cascade.counts_per_revolution = settings.counts_per_revolution;
+            p.cascade.current_period_s = settings.physics_step_s as f32;
+            drives.push(DriveFirmware::new(node, p, board)?);
+        }
+        let mut rig = SimRig {
+            plant,
+            drives,
+            faults: [AxisFaults::default(); 6],
+            settings,
+            time: Instant::ZERO,
+            step: Duration::from_nanos((settings.physics_step_s * 1e9).round() as u64),
+            stats: RigStats::default(),
+            last_report: StepReport::default(),
+        };
+        rig.latch_sensors();
+        Ok(rig)
+    }
+
+    /// Boot every drive (boot-up messages go out).
+    pub fn boot(&mut self) {
+        let now = self.time;
+        for (d, f) in self.drives.iter_mut().zip(&self.faults) {
+            if !f.silent {
+                d.boot(now);
+            }
+        }
+    }
+
+    /// Simulated time.
+    pub fn time(&self) -> Instant {
+        self.time
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &P {
+        &self.plant
+    }
+
+    /// The plant, to set an initial state.
+    pub fn plant_mut(&mut self) -> &mut P {
+        &mut self.plant
+    }
+
+    /// The drives, in axis order.
+    pub fn drives(&self) -> &[DriveFirmware<SimBoard>] {
+        &self.drives
+    }
+
+    /// What the rig did so far.
+    pub fn stats(&self) -> RigStats {
+        self.stats
+    }
+
+    /// Inject (or clear) faults on axis `axis`.
+    pub fn set_faults(&mut self, axis: usize, faults: AxisFaults) {
+        if let (Some(slot), Some(d)) = (self.faults.get_mut(axis), self.drives.get_mut(axis)) {
+            *slot = faults;
+            let b = d.board_mut();
+            b.encoder.stuck = faults.encoder_stuck;
+            b.current.offset_a = faults.current_offset_a;
+        }
+    }
+
+    /// A frame from the bus, at the current simulated time, to every drive.
+    pub fn handle_frame<F: Frame>(&mut self, frame: &F) {
+        let now = self.time;
+        for (d, f) in self.drives.iter_mut().zip(&self.faults) {
+            if !f.silent {
+                d.handle_frame(now, frame);
+            }
+        }
+    }
+
+    /// The next frame any drive wants to send (drives in axis order).
+    pub fn poll_transmit<F: Frame>(&mut self) -> Option<F> {
+        self.drives
+            .iter_mut()
+            .zip(&self.faults)
+            .filter(|(_, f)| !f.silent)
+            .find_map(|(d, _)| d.poll_transmit())
+    }
+
+    /// Simulate up to `t` (whole physics steps; protocol timers fire on the way). Frames the
+    /// drives produce meanwhile wait in their queues: drain [`Self::poll_transmit`] after.
+    pub fn advance_to(&mut self, t: Instant) {
+        while self.time + self.step <= t {
+            self.fire_timers();
+            self.physics_step();
+        }
+        self.fire_timers();
+    }
+
+    fn fire_timers(&mut self) {
+        let now = self.time;
+        for (d, f) in self.drives.iter_mut().zip(&self.faults) {
+            if !f.silent && d.poll_timeout().is_some_and(|t| t <= now) {
+                d.handle_timeout(now);
+            }
+        }
+    }
+
+    fn latch_sensors(&mut self) {
+        for (i, d) in self.drives.iter_mut().enumerate() {
+            let b = d.board_mut();
+            b.encoder.set_motor_angle_rad(self.plant.motor_angle_rad(i));
+            b.current.set_current_a(self.plant.current_a(i));
+        }
+    }
+
+    fn physics_step(&mut self) {
+        let now = self.time;
+        let supply = self.settings.supply_v;
+        let mut volts = [0.0f64; 6];
+        for (i, (d, f)) in self.drives.iter_mut().zip(&self.faults).enumerate() {
+            if f.silent {
+                continue; // a dead drive's bridge is off
+            }
+            d.tick(now);
+            let b = d.board();
+            let (a, c) = (b.bridge_positive_fraction(), b.bridge_negative_fraction());
+            volts[i] = if b.enable.is_high() {
+                (a - c) * supply
+            } else {
+                0.0
+            };
+        }
+        let dt = self.settings.physics_step_s;
+        self.last_report = self.plant.step(&volts, dt);
+        self.time += self.step;
+        self.latch_sensors();
+        self.record(&volts);
+    }
+
+    fn record(&mut self, volts: &[f64; 6]) {
+        let s = &mut self.stats;
+        s.steps += 1;
+        s.voltage_clipped_steps += u64::from(self.last_report.voltage_clipped != 0);
+        s.hard_stop_steps += u64::from(self.last_report.at_hard_stop != 0);
+        for (i, v) in volts.iter().enumerate() {
+            s.peak_current_a = s.peak_current_a.max(self.plant.current_a(i).abs());
+            s.peak_voltage_v = s.peak_voltage_v.max(v.abs().min(self.settings.supply_v));
+            s.peak_motor_speed_rad_s = s
+                .peak_motor_speed_rad_s
+                .max(self.plant.motor_speed_rad_s(i).abs());
+        }
+    }
+}
+
+/// The two half-bridge duties of a simulated board, for the coupling to the plant.
+pub trait BridgeReadout {
+    /// Duty of the positive half, 0..1.
+    fn bridge_positive_fraction(&self) -> f64;
+    /// Duty of the negative half, 0..1.
+    fn bridge_negative_fraction(&self) -> f64;
+}
+
+impl BridgeReadout for SimBoard {
+    fn bridge_positive_fraction(&self) -> f64 {
+        self.bridge.positive().fraction()
+    }
+    fn bridge_negative_fraction(&self) -> f64 {
+        self.bridge.negative().fraction()
+    }
+}

@@ -1,0 +1,214 @@
+//! Test bench: one simulated rig and a CANopen master wired frame-to-frame on virtual
+//! time (quinn's `Pair::step`, for a master and six drives).
+#![allow(dead_code)]
+
+use tether_canopen::master::{Master, MasterEvent};
+use tether_canopen::nmt::{NmtCommand, Target};
+use tether_canopen::sdo::{ObjectAddr, SdoClientEvent};
+use tether_canopen::{CanMsg, NodeId};
+use tether_firmware_sim::control::{CascadeConfig, LagParams, PidGains};
+use tether_firmware_sim::drive::{DriveParams, MotorRating, Protection};
+use tether_firmware_sim::sim::rig::{RigSettings, SimRig};
+use tether_hal::time::Duration;
+use tether_hal::Instant;
+use tether_models::plant::Plant;
+use tether_models::stewart::{LeaderPlant, LeaderRig};
+
+pub const COUNTS_PER_REV: u32 = 4096;
+
+pub fn counts_per_rad() -> f64 {
+    COUNTS_PER_REV as f64 / std::f64::consts::TAU
+}
+
+/// Stewart leg drive tuning (the figures `tests/cascade_motor.rs` checks on one motor).
+pub fn leader_params() -> DriveParams {
+    let pid = |kp, ki, limit| PidGains {
+        kp,
+        ki,
+        kd: 0.0,
+        derivative_filter_s: 0.0,
+        output_limit: limit,
+    };
+    DriveParams {
+        cascade: CascadeConfig {
+            current: pid(1.4, 22_000.0, 24.0),
+            speed: pid(0.03, 4.0, 3.4),
+            position: pid(100.0, 0.0, 1800.0),
+            lag: Some(LagParams {
+                t1_s: 0.02,
+                t2_s: 0.04,
+            }),
+            current_period_s: 100e-6,
+            speed_divider: 2,
+            position_divider: 5,
+            counts_per_revolution: COUNTS_PER_REV,
+            speed_filter_s: 0.3e-3,
+            back_emf_feedforward_v_s_per_rad: 0.011746,
+        },
+        motor: MotorRating {
+            rated_current_a: 3.4,
+            torque_constant_n_m_per_a: 0.0117,
+        },
+        protection: Protection {
+            over_current_trip_a: 5.0,
+            supply_min_v: 18.0,
+            supply_max_v: 30.0,
+            following_error_window_rad: 50.0,
+            following_error_timeout_ms: 50,
+            quick_stop_deceleration_rad_s2: 20_000.0,
+        },
+        heartbeat_ms: 100,
+    }
+}
+
+pub fn settings() -> RigSettings {
+    RigSettings {
+        node_ids: [1, 2, 3, 4, 5, 6],
+        physics_step_s: 100e-6,
+        supply_v: 24.0,
+        counts_per_revolution: COUNTS_PER_REV,
+        pwm_steps: 4000,
+        current_sense_full_scale_a: 10.0,
+        current_noise_a: 0.0,
+    }
+}
+
+pub fn node(id: u8) -> NodeId {
+    NodeId::new(id).unwrap()
+}
+
+pub struct Bench {
+    pub rig: SimRig<LeaderPlant>,
+    pub master: Master<8>,
+    pub events: Vec<(Instant, MasterEvent)>,
+    /// Every frame the drives sent, with time.
+    pub from_drives: Vec<(Instant, CanMsg)>,
+}
+
+impl Bench {
+    pub fn new() -> Self {
+        let plant = LeaderPlant::new(&LeaderRig::paper());
+        let mut rig = SimRig::new(plant, leader_params(), settings()).unwrap();
+        let mut master = Master::new();
+        for id in 1..=6 {
+            master.add_node(node(id), None).unwrap();
+        }
+        rig.boot();
+        let mut b = Bench {
+            rig,
+            master,
+            events: Vec::new(),
+            from_drives: Vec::new(),
+        };
+        b.shuttle();
+        b
+    }
+
+    pub fn now(&self) -> Instant {
+        self.rig.time()
+    }
+
+    /// Move frames both ways until nothing moves.
+    pub fn shuttle(&mut self) {
+        loop {
+            let mut moved = false;
+            while let Some(f) = self.master.poll_transmit::<CanMsg>() {
+                self.rig.handle_frame(&f);
+                moved = true;
+            }
+            let now = self.now();
+            while let Some(f) = self.rig.poll_transmit::<CanMsg>() {
+                self.from_drives.push((now, f));
+                self.master.handle_frame(now, &f);
+                moved = true;
+            }
+            while let Some(e) = self.master.poll_event() {
+                self.events.push((now, e));
+            }
+            if !moved {
+                break;
+            }
+        }
+    }
+
+    pub fn nmt_start_all(&mut self) {
+        self.master.nmt(NmtCommand::Start, Target::All);
+        self.shuttle();
+    }
+
+    fn sdo_outcome(&mut self, id: u8) -> SdoClientEvent {
+        self.shuttle();
+        let pos = self
+            .events
+            .iter()
+            .rposition(|(_, e)| matches!(e, MasterEvent::Sdo { node: n, .. } if *n == node(id)))
+            .expect("SDO answered");
+        match self.events.remove(pos).1 {
+            MasterEvent::Sdo { event, .. } => event,
+            _ => unreachable!(),
+        }
+    }
+
+    pub fn sdo_write(&mut self, id: u8, index: u16, sub: u8, data: &[u8]) -> SdoClientEvent {
+        let now = self.now();
+        self.master
+            .sdo_write(now, node(id), ObjectAddr::new(index, sub), data)
+            .unwrap();
+        self.sdo_outcome(id)
+    }
+
+    pub fn sdo_read(&mut self, id: u8, index: u16, sub: u8) -> Result<Vec<u8>, SdoClientEvent> {
+        let now = self.now();
+        self.master
+            .sdo_read(now, node(id), ObjectAddr::new(index, sub))
+            .unwrap();
+        match self.sdo_outcome(id) {
+            SdoClientEvent::ReadDone { data, .. } => Ok(data.as_slice().to_vec()),
+            other => Err(other),
+        }
+    }
+
+    pub fn read_u16(&mut self, id: u8, index: u16) -> u16 {
+        let d = self.sdo_read(id, index, 0).unwrap();
+        u16::from_le_bytes([d[0], d[1]])
+    }
+
+    pub fn write_ok(&mut self, id: u8, index: u16, sub: u8, data: &[u8]) {
+        match self.sdo_write(id, index, sub, data) {
+            SdoClientEvent::WriteDone { .. } => {}
+            other => panic!("write 0x{index:04X}:{sub} to node {id}: {other:?}"),
+        }
+    }
+
+    /// Walk one drive to Operation enabled by SDO controlword writes (transitions 2, 3, 4).
+    pub fn enable(&mut self, id: u8) {
+        for cw in [0x06u16, 0x07, 0x0F] {
+            self.write_ok(id, 0x6040, 0, &cw.to_le_bytes());
+            self.run_for(Duration::from_millis(1), None);
+        }
+    }
+
+    /// Simulate `d` with a SYNC every `sync_period` (or none).
+    pub fn run_for(&mut self, d: Duration, sync_period: Option<Duration>) {
+        let end = self.now() + d;
+        match sync_period {
+            None => {
+                self.rig.advance_to(end);
+                self.shuttle();
+            }
+            Some(p) => {
+                while self.now() < end {
+                    self.master.sync_now();
+                    self.shuttle();
+                    let t = (self.now() + p).min(end);
+                    self.rig.advance_to(t);
+                    self.shuttle();
+                }
+            }
+        }
+    }
+
+    pub fn motor_speed(&self, axis: usize) -> f64 {
+        self.rig.plant().motor_speed_rad_s(axis)
+    }
+}
