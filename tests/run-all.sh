@@ -13,3 +13,7 @@ cargo clippy --workspace --all-targets -- -D warnings
 
 step "tiers 1-3: unit and in-process integration tests"
 cargo test --workspace
+
+step "tier 4: SocketCAN on vcan0/vcan1 (natively, or in a qemu VM when the kernel has no CAN)"
+tests/vcan/selftest.sh
+tests/vcan/suite.sh

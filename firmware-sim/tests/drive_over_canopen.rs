@@ -200,3 +200,42 @@ fn lock_step_runs_are_bit_for_bit_repeatable() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn csp_over_rpdo_interpolates_between_syncs_and_tracks_a_sine() {
+    let mut b = Bench::new();
+    b.write_ok(1, 0x1006, 0, &2000u32.to_le_bytes()); // 2 ms cycle
+    b.nmt_start_all();
+    b.enable(1);
+    // Motor-side sine of about the paper's leg amplitude (0.027 m ≙ 1 357 rad) at 0.2 Hz.
+    let (amp_rad, w) = (1357.0f64, std::f64::consts::TAU * 0.2);
+    let start = b.rig.drives()[0].position_counts() as f64;
+    let period = 0.002;
+    let (mut sum_sq, mut n) = (0.0, 0);
+    let t0 = b.now().as_secs_f64();
+    for k in 0..2000 {
+        let t = k as f64 * period;
+        let target = start + amp_rad * (w * t).sin() * counts_per_rad();
+        let mut data = [0u8; 6];
+        data[..2].copy_from_slice(&0x0Fu16.to_le_bytes());
+        data[2..].copy_from_slice(&(target.round() as i32).to_le_bytes());
+        b.master
+            .send(tether_canopen::CanMsg::new(0x201, &data).unwrap());
+        b.run_for(Duration::from_millis(2), SYNC);
+        // The drive reaches each target one period after the SYNC that brought it: the plant
+        // now is where the trajectory was at `t`.
+        let t_plant = b.now().as_secs_f64() - t0 - period;
+        if t > 1.0 {
+            let e = b.motor_speed(0) - amp_rad * w * (w * t_plant).cos();
+            sum_sq += e * e;
+            n += 1;
+        }
+    }
+    let rms = (sum_sq / n as f64).sqrt();
+    let peak = amp_rad * w;
+    eprintln!(
+        "CSP over RPDO at 2 ms, interpolated: RMS speed error {rms:.2} rad/s = {:.3} % of peak",
+        100.0 * rms / peak
+    );
+    assert!(rms < 0.01 * peak, "RMS {rms} rad/s vs peak {peak}");
+}

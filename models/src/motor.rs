@@ -89,6 +89,8 @@ impl DcMotorParams {
 pub struct Armature {
     params: DcMotorParams,
     current_a: f64,
+    // Terminals disconnected (bridge off): no current can flow.
+    open_circuit: bool,
     // e^(−h R/L) for the last step size, cached: the step size rarely changes.
     decay_step_s: f64,
     decay: f64,
@@ -111,6 +113,7 @@ impl Armature {
         Armature {
             params,
             current_a: 0.0,
+            open_circuit: false,
             decay_step_s: f64::NAN,
             decay: 0.0,
         }
@@ -146,6 +149,16 @@ impl Armature {
         dt_s: f64,
     ) -> ArmatureStep {
         let p = &self.params;
+        if self.open_circuit {
+            // Floating terminals show the back-EMF; the winding carries nothing (the
+            // bridge's body diodes would conduct only above the supply, ignored here).
+            self.current_a = 0.0;
+            return ArmatureStep {
+                applied_v: p.back_emf_v_s_per_rad * speed_rad_s,
+                voltage_clipped: false,
+                over_current: false,
+            };
+        }
         let v_req = if terminal_v.is_nan() { 0.0 } else { terminal_v };
         let applied_v = v_req.clamp(-supply_v, supply_v);
         if dt_s != self.decay_step_s {
@@ -159,6 +172,21 @@ impl Armature {
             voltage_clipped: applied_v != v_req,
             over_current: self.current_a.abs() > p.max_current_a,
         }
+    }
+
+    /// Disconnect (true) or reconnect the terminals. A drive with its bridge off leaves the
+    /// motor open: no current, so no torque and no back-EMF braking. A bridge that is on
+    /// with zero duty shorts the winding instead, which brakes.
+    pub fn set_open_circuit(&mut self, open: bool) {
+        self.open_circuit = open;
+        if open {
+            self.current_a = 0.0;
+        }
+    }
+
+    /// Whether the terminals are disconnected.
+    pub fn is_open_circuit(&self) -> bool {
+        self.open_circuit
     }
 
     /// Set the current directly (tests, initial conditions).
@@ -220,6 +248,21 @@ mod tests {
         // Stalled motor at 24 V: 6.67 A, above the 3.4 A limit.
         assert!((a.current_a() - 24.0 / 3.6).abs() < 1e-9);
         assert!(st.over_current);
+    }
+
+    #[test]
+    fn open_terminals_carry_no_current_and_do_not_brake() {
+        let mut a = Armature::new(stewart_motor());
+        a.set_current_a(1.0);
+        a.set_open_circuit(true);
+        let st = a.step(24.0, 24.0, 500.0, 1e-4);
+        assert_eq!(a.current_a(), 0.0);
+        assert_eq!(a.torque_n_m(), 0.0);
+        assert!((st.applied_v - 0.011746 * 500.0).abs() < 1e-12);
+        // Shorted (connected, 0 V) at speed: a braking current flows.
+        a.set_open_circuit(false);
+        a.step(0.0, 24.0, 500.0, 1e-3);
+        assert!(a.current_a() < -1.0);
     }
 
     #[test]

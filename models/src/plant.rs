@@ -21,6 +21,10 @@ pub trait Plant {
     /// over the step. Voltages beyond the supply are clipped and reported.
     fn step(&mut self, terminal_voltage_v: &[f64; 6], dt_s: f64) -> StepReport;
 
+    /// Disconnect (true) or reconnect axis `i`'s motor terminals: a drive whose bridge is
+    /// off leaves its motor open (no current, no braking).
+    fn set_open_circuit(&mut self, i: usize, open: bool);
+
     /// Simulated time since the start, s.
     fn time_s(&self) -> f64;
 

@@ -7,9 +7,12 @@
 //!
 //! Targets are read from the object dictionary at every tick, so synchronous RPDOs take
 //! effect at the SYNC that applies them (the node stores them then), and SDO or
-//! asynchronous writes at once. In CSP the position target is extrapolated between SYNCs
-//! with the velocity offset 0x60B1 (the host's feed-forward), so a 2 ms host cycle does not
-//! show up as a staircase in the 1 kHz position loop.
+//! asynchronous writes at once. In CSP, when the host has set the communication cycle
+//! period 0x1006, the drive interpolates linearly from where the target was to the new
+//! one over one period and feeds the slope forward to the speed loop, so a 2 ms host cycle
+//! does not show up as a staircase in the 1 kHz position loop (one period of delay, the
+//! CiA 402 interpolation trade). Without 0x1006 the target is extrapolated with the
+//! velocity offset 0x60B1 instead.
 
 use tether_canopen::cia402::{Drive402, OperationMode, State402};
 use tether_canopen::cob::PdoNum;
@@ -46,6 +49,29 @@ impl core::fmt::Display for FirmwareError {
     }
 }
 
+/// A CSP interpolation segment between two SYNCs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Segment {
+    from: f64,
+    to: i32,
+    start: Instant,
+    period_s: f32,
+}
+
+impl Segment {
+    /// Interpolated target (counts) and its slope (counts/s) at `now`.
+    fn at(&self, now: Instant) -> (f64, f32) {
+        let alpha = ((now - self.start).as_secs_f32() / self.period_s).min(1.0);
+        let span = f64::from(self.to) - self.from;
+        let slope = if alpha < 1.0 {
+            span as f32 / self.period_s
+        } else {
+            0.0
+        };
+        (self.from + span * f64::from(alpha), slope)
+    }
+}
+
 /// One drive's firmware.
 pub struct DriveFirmware<B: Board> {
     node: SlaveNode<ENTRIES, 0>,
@@ -62,6 +88,8 @@ pub struct DriveFirmware<B: Board> {
     // Speed reference of a running quick-stop / halt / fault-reaction ramp, rad/s.
     ramp_speed_rad_s: Option<f32>,
     last_statusword: u16,
+    // CSP interpolation segment: from, to (counts), start time, period.
+    segment: Option<Segment>,
     // Host-loss quick stops end in Switch on disabled (option-2 behaviour) whatever 0x605A
     // says, so that stale enable commands from a zombie host cannot re-enable the drive.
     host_lost: bool,
@@ -86,6 +114,7 @@ impl<B: Board> DriveFirmware<B> {
             sync_time: Instant::ZERO,
             ramp_speed_rad_s: None,
             last_statusword: 0,
+            segment: None,
             host_lost: false,
             fault: None,
         };
@@ -348,7 +377,7 @@ impl<B: Board> DriveFirmware<B> {
                     _ => {}
                 },
                 Event::RpdoApplied { .. } => self.apply_controlword(now),
-                Event::Sync { .. } => self.sync_time = now,
+                Event::Sync { .. } => self.start_segment(now),
                 Event::Heartbeat(tether_canopen::heartbeat::HeartbeatEvent::HeartbeatLost {
                     ..
                 }) => {
@@ -375,6 +404,28 @@ impl<B: Board> DriveFirmware<B> {
                 _ => {}
             }
         }
+    }
+
+    /// A SYNC: the targets just applied start a new interpolation segment.
+    fn start_segment(&mut self, now: Instant) {
+        self.sync_time = now;
+        let od = self.node.od();
+        let period_us = od.read_u32(0x1006, 0).unwrap_or(0);
+        let to = od.read_i32(0x607A, 0).unwrap_or(0);
+        if period_us == 0 {
+            self.segment = None;
+            return;
+        }
+        let from = match self.segment {
+            Some(seg) => seg.at(now).0,
+            None => f64::from(to),
+        };
+        self.segment = Some(Segment {
+            from,
+            to,
+            start: now,
+            period_s: period_us as f32 * 1e-6,
+        });
     }
 
     fn host_lost_quick_stop(&mut self) {
@@ -465,15 +516,21 @@ impl<B: Board> DriveFirmware<B> {
                     }
                     _ => {
                         let target = od.read_i32(0x607A, 0).unwrap_or(0);
-                        let offset = od.read_i32(0x60B1, 0).unwrap_or(0);
-                        let since_sync = (now - self.sync_time).as_secs_f32().min(0.1);
+                        let offset = od.read_i32(0x60B1, 0).unwrap_or(0) as f32;
                         let (lo, hi) = (
                             od.read_i32(0x607D, 1).unwrap_or(i32::MIN),
                             od.read_i32(0x607D, 2).unwrap_or(i32::MAX),
                         );
-                        let p = i64::from(target) + (offset as f32 * since_sync) as i64;
-                        let p = p.clamp(i64::from(lo), i64::from(hi));
-                        let v = offset as f32 / counts_per_rad;
+                        let (p, slope) = match self.segment {
+                            // A target written outside the SYNC rhythm (SDO) is a jump.
+                            Some(seg) if seg.to == target => seg.at(now),
+                            _ => {
+                                let since = (now - self.sync_time).as_secs_f32().min(0.1);
+                                (f64::from(target) + f64::from(offset * since), 0.0)
+                            }
+                        };
+                        let p = (p.round() as i64).clamp(i64::from(lo), i64::from(hi));
+                        let v = (slope + offset) / counts_per_rad;
                         (
                             Stage::Position,
                             Setpoint {

@@ -128,8 +128,10 @@ const fn ro(index: u16, name: &'static str, v: Value) -> ObjectDesc {
     ObjectDesc::value(index, name, Access::Ro, v)
 }
 
-/// CiA 402 objects (defaults are placeholders: the firmware writes its parameters at boot).
-const PROFILE: [ObjectDesc; 28] = [
+/// CiA 402 objects (defaults are placeholders: the firmware writes its parameters at boot),
+/// and 0x1006, which the drive uses to interpolate CSP targets between SYNCs.
+const PROFILE: [ObjectDesc; 29] = [
+    rw(0x1006, "Communication cycle period", Value::U32(0)),
     ro(0x603F, "Error code", Value::U16(0)).mappable(),
     rw(0x6040, "Controlword", Value::U16(0)).mappable(),
     ro(0x6041, "Statusword", Value::U16(0)).mappable(),

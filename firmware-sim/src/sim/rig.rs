@@ -232,7 +232,8 @@ impl<P: Plant> SimRig<P> {
         let mut volts = [0.0f64; 6];
         for (i, (d, f)) in self.drives.iter_mut().zip(&self.faults).enumerate() {
             if f.silent {
-                continue; // a dead drive's bridge is off
+                self.plant.set_open_circuit(i, true); // a dead drive's bridge is off
+                continue;
             }
             d.tick(now);
             let b = d.board();

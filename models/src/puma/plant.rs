@@ -224,6 +224,12 @@ impl FollowerPlant {
 }
 
 impl Plant for FollowerPlant {
+    fn set_open_circuit(&mut self, i: usize, open: bool) {
+        if let Some(m) = self.motors.get_mut(i) {
+            m.set_open_circuit(open);
+        }
+    }
+
     fn step(&mut self, terminal_voltage_v: &[f64; 6], dt_s: f64) -> StepReport {
         let mut report = StepReport::default();
         if !(dt_s > 0.0 && dt_s.is_finite()) {

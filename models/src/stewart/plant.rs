@@ -271,6 +271,12 @@ impl LeaderPlant {
 }
 
 impl Plant for LeaderPlant {
+    fn set_open_circuit(&mut self, i: usize, open: bool) {
+        if let Some(a) = self.armatures.get_mut(i) {
+            a.set_open_circuit(open);
+        }
+    }
+
     fn step(&mut self, terminal_voltage_v: &[f64; 6], dt_s: f64) -> StepReport {
         let mut report = StepReport::default();
         let mut forces = Vector6::zeros();
