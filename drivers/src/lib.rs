@@ -22,6 +22,7 @@
 
 pub mod any_bus;
 pub mod bus;
+pub mod cia402;
 pub mod clock;
 pub mod error;
 pub mod socketcan_bus;

@@ -13,5 +13,6 @@
 
 pub mod control;
 pub mod drive;
+pub mod eds;
 #[cfg(feature = "std")]
 pub mod sim;

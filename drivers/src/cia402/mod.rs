@@ -1,0 +1,1 @@
+//! CiA 402 axis drivers over the CANopen master (being written).

@@ -1,0 +1,1 @@
+//! EDS (CiA 306) generation from the drive's object dictionary (being written).
