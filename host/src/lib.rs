@@ -6,4 +6,5 @@
 
 pub mod busload;
 pub mod report;
+pub mod teleop;
 pub mod telemetry;
