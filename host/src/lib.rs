@@ -6,5 +6,6 @@
 
 pub mod busload;
 pub mod report;
+pub mod run;
 pub mod teleop;
 pub mod telemetry;

@@ -1,0 +1,420 @@
+//! The SYNC-paced experiment loop over two rigs, generic over the HAL: it never knows
+//! whether the axes are real drives or simulated ones.
+//!
+//! Each cycle: read both rigs' feedback (from the last SYNC), let the controller compute,
+//! stage the commands, run one bus cycle on both rigs concurrently. Before phase 1 every
+//! axis is walked to Operation enabled while holding its position; after the run every axis
+//! is disabled, on every exit path the caller sees.
+
+use nalgebra::Vector6;
+use serde::Serialize;
+use tether_hal::axis::{Command, DriveState, Encoder, ErrorType, MotorDrive};
+use tether_hal::cycle::ControlCycle;
+
+use crate::report::metrics::SpeedSeries;
+use crate::teleop::{CycleRecord, Feedback, Phase, Setpoints, Teleop, TeleopError, TeleopModel};
+
+/// Where the position loops run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum LoopPlacement {
+    /// The paper's cascade in the drives (CSP): the host sends positions.
+    Drive,
+    /// Position loops on the host (P + velocity feed-forward), drives in CSV: for
+    /// commercial drives without a lag compensator.
+    Host {
+        /// Leader position gain, 1/s.
+        leader_kp_per_s: f64,
+        /// Follower position gain, 1/s.
+        follower_kp_per_s: f64,
+    },
+}
+
+/// The experiment's timing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunPlan {
+    /// SYNC period, s.
+    pub period_s: f64,
+    /// Duration of each phase, s.
+    pub phase_duration_s: f64,
+    /// How many cycles enabling may take before it is an error.
+    pub enable_timeout_cycles: usize,
+    /// Where the position loops run.
+    pub placement: LoopPlacement,
+}
+
+/// A failure of the run, naming the rig and axis when there is one.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// An axis refused a command or reported an error.
+    #[error("{rig} axis {axis}: {detail}")]
+    Axis {
+        /// `leader` or `follower`.
+        rig: &'static str,
+        /// Axis index 0–5.
+        axis: usize,
+        /// The axis' error.
+        detail: String,
+    },
+    /// A bus cycle failed.
+    #[error("{rig} bus cycle {cycle}: {detail}")]
+    Cycle {
+        /// `leader` or `follower`.
+        rig: &'static str,
+        /// Cycle number.
+        cycle: u64,
+        /// The group's error.
+        detail: String,
+    },
+    /// An axis went to fault.
+    #[error("{rig} axis {axis} faulted: {cause:?} (cycle {cycle})")]
+    Fault {
+        /// `leader` or `follower`.
+        rig: &'static str,
+        /// Axis index.
+        axis: usize,
+        /// The fault.
+        cause: tether_hal::axis::FaultCause,
+        /// Cycle number.
+        cycle: u64,
+    },
+    /// The drives did not all reach Operation enabled in time.
+    #[error("{rig} axis {axis} did not reach Operation enabled within {cycles} cycles (state {state:?})")]
+    EnableTimeout {
+        /// `leader` or `follower`.
+        rig: &'static str,
+        /// Axis index.
+        axis: usize,
+        /// Cycles waited.
+        cycles: usize,
+        /// State it was in.
+        state: DriveState,
+    },
+    /// The controller failed.
+    #[error(transparent)]
+    Teleop(#[from] TeleopError),
+    /// The run was interrupted (Ctrl-C, SIGTERM).
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// What the loop reports per cycle to whoever records and shows progress.
+pub trait Observer {
+    /// One cycle done.
+    fn cycle(
+        &mut self,
+        phase: Phase,
+        fb: &Feedback,
+        sp: &Setpoints,
+        rec: &CycleRecord,
+        status: &AxisCurrents,
+    );
+    /// Whether to stop now (interrupt).
+    fn should_stop(&self) -> bool {
+        false
+    }
+}
+
+/// Motor currents of all axes at the last SYNC, A.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AxisCurrents {
+    /// Leader.
+    pub leader_a: [f64; 6],
+    /// Follower.
+    pub follower_a: [f64; 6],
+}
+
+/// What an experiment produced.
+#[derive(Clone, Debug, Default)]
+pub struct Experiment {
+    /// Phase 2: desired vs actual follower twist per cycle (Fig. 7).
+    pub speeds: SpeedSeries,
+    /// Cycles run (both phases, enabling included).
+    pub cycles: u64,
+    /// Cycles in which the commanded leader pose left the workspace box.
+    pub workspace_violations: u64,
+    /// Largest |current| seen per rig, A.
+    pub peak_current_a: (f64, f64),
+    /// Cycles in which some axis sent no feedback (rig: leader, follower).
+    pub missing_feedback_cycles: (u64, u64),
+}
+
+struct Pair<'a, L, F> {
+    leader: &'a mut L,
+    follower: &'a mut F,
+    cycles: u64,
+    missing: (u64, u64),
+}
+
+fn axis_err<E: core::fmt::Debug>(rig: &'static str, axis: usize) -> impl FnOnce(E) -> RunError {
+    move |e| RunError::Axis {
+        rig,
+        axis,
+        detail: format!("{e:?}"),
+    }
+}
+
+fn read<G: ControlCycle>(
+    g: &mut G,
+    rig: &'static str,
+) -> Result<([f64; 6], [f64; 6], [f64; 6]), RunError> {
+    let (mut p, mut v, mut i) = ([0.0; 6], [0.0; 6], [0.0; 6]);
+    for (k, a) in g.axes().iter().enumerate().take(6) {
+        let s = a.sample().map_err(axis_err(rig, k))?;
+        p[k] = s.position;
+        v[k] = s.velocity;
+        i[k] = a.status().current_a;
+    }
+    Ok((p, v, i))
+}
+
+fn check_faults<G: ControlCycle>(g: &mut G, rig: &'static str, cycle: u64) -> Result<(), RunError> {
+    for (axis, a) in g.axes().iter().enumerate() {
+        if let DriveState::Fault(cause) = a.status().state {
+            return Err(RunError::Fault {
+                rig,
+                axis,
+                cause,
+                cycle,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn stage<G: ControlCycle>(
+    g: &mut G,
+    rig: &'static str,
+    pos: &Vector6<f64>,
+    vel: &Vector6<f64>,
+    actual: &[f64; 6],
+    placement: LoopPlacement,
+    kp: f64,
+) -> Result<(), RunError>
+where
+    <G::Axis as ErrorType>::Error: core::fmt::Debug,
+{
+    for (k, a) in g.axes().iter_mut().enumerate().take(6) {
+        let cmd = match placement {
+            LoopPlacement::Drive => Command::Position {
+                position: pos[k],
+                velocity_ff: vel[k],
+            },
+            LoopPlacement::Host { .. } => Command::Velocity(vel[k] + kp * (pos[k] - actual[k])),
+        };
+        a.set_command(cmd).map_err(axis_err(rig, k))?;
+    }
+    Ok(())
+}
+
+impl<L: ControlCycle, F: ControlCycle> Pair<'_, L, F> {
+    async fn cycle(&mut self) -> Result<(), RunError> {
+        let c = self.cycles;
+        let (l, f) = tokio::join!(self.leader.cycle(), self.follower.cycle());
+        let l = l.map_err(|e| RunError::Cycle {
+            rig: "leader",
+            cycle: c,
+            detail: format!("{e:?}"),
+        })?;
+        let f = f.map_err(|e| RunError::Cycle {
+            rig: "follower",
+            cycle: c,
+            detail: format!("{e:?}"),
+        })?;
+        self.missing.0 += u64::from(l.missing_feedback != 0);
+        self.missing.1 += u64::from(f.missing_feedback != 0);
+        self.cycles += 1;
+        Ok(())
+    }
+}
+
+/// Walk every axis of both rigs to Operation enabled, holding where it is.
+pub async fn enable_all<L: ControlCycle, F: ControlCycle>(
+    leader: &mut L,
+    follower: &mut F,
+    plan: &RunPlan,
+) -> Result<u64, RunError>
+where
+    <L::Axis as ErrorType>::Error: core::fmt::Debug,
+    <F::Axis as ErrorType>::Error: core::fmt::Debug,
+{
+    let mut pair = Pair {
+        leader,
+        follower,
+        cycles: 0,
+        missing: (0, 0),
+    };
+    pair.cycle().await?; // first feedback
+    for k in 0..6 {
+        pair.leader.axes()[k]
+            .enable()
+            .map_err(axis_err("leader", k))?;
+        pair.follower.axes()[k]
+            .enable()
+            .map_err(axis_err("follower", k))?;
+    }
+    for n in 0..plan.enable_timeout_cycles {
+        let (lp, _, _) = read(pair.leader, "leader")?;
+        let (fp, _, _) = read(pair.follower, "follower")?;
+        let hold = |p: [f64; 6]| Vector6::from(p);
+        stage(
+            pair.leader,
+            "leader",
+            &hold(lp),
+            &Vector6::zeros(),
+            &lp,
+            plan.placement,
+            0.0,
+        )?;
+        stage(
+            pair.follower,
+            "follower",
+            &hold(fp),
+            &Vector6::zeros(),
+            &fp,
+            plan.placement,
+            0.0,
+        )?;
+        pair.cycle().await?;
+        let all = |states: Vec<DriveState>| states.iter().all(|s| *s == DriveState::Enabled);
+        let ls: Vec<_> = pair
+            .leader
+            .axes()
+            .iter()
+            .map(|a| a.status().state)
+            .collect();
+        let fs: Vec<_> = pair
+            .follower
+            .axes()
+            .iter()
+            .map(|a| a.status().state)
+            .collect();
+        if all(ls.clone()) && all(fs.clone()) {
+            return Ok(pair.cycles);
+        }
+        if n + 1 == plan.enable_timeout_cycles {
+            for (rig, states) in [("leader", ls), ("follower", fs)] {
+                if let Some((axis, state)) = states
+                    .iter()
+                    .enumerate()
+                    .find(|(_, s)| **s != DriveState::Enabled)
+                {
+                    return Err(RunError::EnableTimeout {
+                        rig,
+                        axis,
+                        cycles: plan.enable_timeout_cycles,
+                        state: *state,
+                    });
+                }
+            }
+        }
+        check_faults(pair.leader, "leader", pair.cycles)?;
+        check_faults(pair.follower, "follower", pair.cycles)?;
+    }
+    Ok(pair.cycles)
+}
+
+/// Run both phases of the paper's experiment. The axes must be enabled
+/// ([`enable_all`]); they are left enabled, holding the last set point.
+pub async fn run_experiment<L: ControlCycle, F: ControlCycle>(
+    leader: &mut L,
+    follower: &mut F,
+    model: TeleopModel,
+    plan: &RunPlan,
+    observer: &mut dyn Observer,
+) -> Result<Experiment, RunError>
+where
+    <L::Axis as ErrorType>::Error: core::fmt::Debug,
+    <F::Axis as ErrorType>::Error: core::fmt::Debug,
+{
+    let mut pair = Pair {
+        leader,
+        follower,
+        cycles: 0,
+        missing: (0, 0),
+    };
+    let n = (plan.phase_duration_s / plan.period_s).round() as usize;
+    let (leader_kp, follower_kp) = match plan.placement {
+        LoopPlacement::Drive => (0.0, 0.0),
+        LoopPlacement::Host {
+            leader_kp_per_s,
+            follower_kp_per_s,
+        } => (leader_kp_per_s, follower_kp_per_s),
+    };
+    let mut out = Experiment::default();
+    let mut teleop = Teleop::record(model.clone(), plan.period_s);
+    for phase in [Phase::Record, Phase::Track] {
+        if phase == Phase::Track {
+            out.workspace_violations += teleop.workspace_violations;
+            let recording =
+                std::mem::replace(&mut teleop, Teleop::record(model.clone(), plan.period_s))
+                    .into_recording();
+            teleop = Teleop::track(model.clone(), recording);
+        }
+        for _ in 0..n {
+            if observer.should_stop() {
+                return Err(RunError::Interrupted);
+            }
+            let (lp, lv, li) = read(pair.leader, "leader")?;
+            let (fp, fv, fi) = read(pair.follower, "follower")?;
+            check_faults(pair.leader, "leader", pair.cycles)?;
+            check_faults(pair.follower, "follower", pair.cycles)?;
+            let fb = Feedback {
+                leader_legs_m: lp.into(),
+                leader_leg_speeds_m_s: lv.into(),
+                follower_q_rad: fp.into(),
+                follower_qd_rad_s: fv.into(),
+            };
+            let (sp, rec) = teleop.step(&fb)?;
+            stage(
+                pair.leader,
+                "leader",
+                &sp.leader_legs_m,
+                &sp.leader_leg_speeds_m_s,
+                &lp,
+                plan.placement,
+                leader_kp,
+            )?;
+            stage(
+                pair.follower,
+                "follower",
+                &sp.follower_q_rad,
+                &sp.follower_qd_rad_s,
+                &fp,
+                plan.placement,
+                follower_kp,
+            )?;
+            let currents = AxisCurrents {
+                leader_a: li,
+                follower_a: fi,
+            };
+            out.peak_current_a.0 = li.iter().fold(out.peak_current_a.0, |m, x| m.max(x.abs()));
+            out.peak_current_a.1 = fi.iter().fold(out.peak_current_a.1, |m, x| m.max(x.abs()));
+            observer.cycle(phase, &fb, &sp, &rec, &currents);
+            if phase == Phase::Track {
+                out.speeds.push(
+                    rec.t_s,
+                    rec.follower_twist_desired,
+                    rec.follower_twist_actual,
+                );
+            }
+            pair.cycle().await?;
+        }
+    }
+    out.workspace_violations += teleop.workspace_violations;
+    out.cycles = pair.cycles;
+    out.missing_feedback_cycles = pair.missing;
+    Ok(out)
+}
+
+/// Disable every axis and run one cycle so the command goes out (best effort: used on
+/// every exit path, so it reports nothing).
+pub async fn disable_all<L: ControlCycle, F: ControlCycle>(leader: &mut L, follower: &mut F) {
+    for a in leader.axes() {
+        let _ = a.disable();
+    }
+    for a in follower.axes() {
+        let _ = a.disable();
+    }
+    let _ = tokio::join!(leader.cycle(), follower.cycle());
+}
