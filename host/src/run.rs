@@ -154,10 +154,10 @@ fn axis_err<E: core::fmt::Debug>(rig: &'static str, axis: usize) -> impl FnOnce(
     }
 }
 
-fn read<G: ControlCycle>(
-    g: &mut G,
-    rig: &'static str,
-) -> Result<([f64; 6], [f64; 6], [f64; 6]), RunError> {
+/// Positions, velocities and currents of a rig's six axes.
+type RigRead = ([f64; 6], [f64; 6], [f64; 6]);
+
+fn read<G: ControlCycle>(g: &mut G, rig: &'static str) -> Result<RigRead, RunError> {
     let (mut p, mut v, mut i) = ([0.0; 6], [0.0; 6], [0.0; 6]);
     for (k, a) in g.axes().iter().enumerate().take(6) {
         let s = a.sample().map_err(axis_err(rig, k))?;
