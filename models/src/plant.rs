@@ -25,6 +25,16 @@ pub trait Plant {
     /// off leaves its motor open (no current, no braking).
     fn set_open_circuit(&mut self, i: usize, open: bool);
 
+    /// Engage (true) or release axis `i`'s holding brake. An engaged brake **locks** the
+    /// axis: its velocity is zero and its position is held exactly (a rigid lock, not a
+    /// finite holding torque), while the other axes move on under the constraint. Engaging
+    /// a moving axis stops it like an inelastic impact. The motor's electrics are not
+    /// touched: a locked motor still carries whatever current its terminals drive.
+    fn set_brake(&mut self, i: usize, engaged: bool);
+
+    /// Whether axis `i`'s brake is engaged (false for an axis that does not exist).
+    fn brake_engaged(&self, i: usize) -> bool;
+
     /// Simulated time since the start, s.
     fn time_s(&self) -> f64;
 

@@ -25,6 +25,12 @@
 //! stop and an impulse through the stop removes its outward velocity, with the other joints
 //! reacting through M (`Δq̇ = −M⁻¹ E p`, which never adds kinetic energy). The step report
 //! flags it in `at_hard_stop`.
+//!
+//! **Brakes** ([`Plant::set_brake`]) lock joints: a locked joint's rate is zero, so its
+//! angle is held exactly. Engaging a moving joint is an inelastic stop (the same impulse
+//! as a hard stop); while locked, its row and column of `M + h D` are replaced by the
+//! identity with a zero right-hand side, which is the exact reduced system of the free
+//! joints (`Δq̇_L = 0`), so the free joints move on with the locked ones as their base.
 
 use nalgebra::{Cholesky, Matrix6, Vector6};
 
@@ -75,6 +81,8 @@ pub struct FollowerPlant {
     supply_v: f64,
     stiction_band_rad_s: f64,
     open_circuit: bool,
+    // Bit i: joint i's holding brake is engaged (the joint is locked).
+    brakes: u8,
     external_n_m: Vector6<f64>,
     q: Vector6<f64>,
     qd: Vector6<f64>,
@@ -92,6 +100,7 @@ impl FollowerPlant {
             supply_v: rig.supply_v,
             stiction_band_rad_s: rig.stiction_band_motor_rad_s,
             open_circuit: false,
+            brakes: 0,
             external_n_m: Vector6::zeros(),
             q: rig.rest_pose_rad(),
             qd: Vector6::zeros(),
@@ -179,7 +188,9 @@ impl FollowerPlant {
             }
         }
         if pushing != 0 {
-            self.stop_impulse(m, pushing);
+            // Locked joints (at rest) stay part of the constraint set: the impulse on the
+            // stopped joints must not set a braked joint moving.
+            self.stop_impulse(m, pushing | self.brakes);
         }
         at_stop
     }
@@ -230,12 +241,33 @@ impl Plant for FollowerPlant {
         }
     }
 
+    fn set_brake(&mut self, i: usize, engaged: bool) {
+        if i < 6 {
+            if engaged {
+                self.brakes |= 1 << i;
+            } else {
+                self.brakes &= !(1 << i);
+            }
+        }
+    }
+
+    fn brake_engaged(&self, i: usize) -> bool {
+        i < 6 && self.brakes & (1 << i) != 0
+    }
+
     fn step(&mut self, terminal_voltage_v: &[f64; 6], dt_s: f64) -> StepReport {
         let mut report = StepReport::default();
         if !(dt_s > 0.0 && dt_s.is_finite()) {
             return report;
         }
         let h = dt_s;
+        let locked = self.brakes;
+        let cfg = self.dynamics.configure(&self.q);
+        let m = self.dynamics.mass_matrix_at(&cfg);
+        if (0..6).any(|i| locked & (1 << i) != 0 && self.qd[i] != 0.0) {
+            // A brake engaged on a moving joint: inelastic stop, the others react.
+            self.stop_impulse(&m, locked);
+        }
         let mut tau = Vector6::zeros();
         let mut damping = [0.0; 6];
         for i in 0..6 {
@@ -263,12 +295,17 @@ impl Plant for FollowerPlant {
             tau[i] = g * (self.motors[i].torque_n_m() - friction);
             damping[i] = g * g * slope;
         }
-        let cfg = self.dynamics.configure(&self.q);
-        let m = self.dynamics.mass_matrix_at(&cfg);
-        let rhs = (tau + self.external_n_m - self.dynamics.bias_torque_at(&cfg, &self.qd)) * h;
+        let mut rhs = (tau + self.external_n_m - self.dynamics.bias_torque_at(&cfg, &self.qd)) * h;
         let mut a = m;
         for (i, d) in damping.iter().enumerate() {
             a[(i, i)] += h * d;
+        }
+        for i in (0..6).filter(|i| locked & (1 << i) != 0) {
+            // Δq̇_i = 0: the reduced system of the free joints, exactly.
+            a.row_mut(i).fill(0.0);
+            a.column_mut(i).fill(0.0);
+            a[(i, i)] = 1.0;
+            rhs[i] = 0.0;
         }
         if let Some(c) = Cholesky::new(a) {
             self.qd += c.solve(&rhs);
@@ -334,5 +371,62 @@ impl Plant for FollowerPlant {
         let kinetic = 0.5 * self.qd.dot(&(m * self.qd));
         let magnetic: f64 = self.motors.iter().map(|m| m.magnetic_energy_j()).sum();
         kinetic + self.dynamics.potential_energy_at(&cfg) + magnetic
+    }
+}
+
+#[cfg(test)]
+mod brake_tests {
+    use super::*;
+
+    fn fall(plant: &mut FollowerPlant, seconds: f64) {
+        for i in 0..6 {
+            Plant::set_open_circuit(plant, i, true);
+        }
+        let steps = (seconds / 1e-4).round() as usize;
+        for _ in 0..steps {
+            plant.step(&[0.0; 6], 1e-4);
+        }
+    }
+
+    #[test]
+    fn engaged_brakes_hold_the_arm_against_gravity_and_released_ones_let_it_fall() {
+        let rig = FollowerRig::standard();
+        let mut held = FollowerPlant::new(&rig);
+        for i in 0..6 {
+            held.set_brake(i, true);
+            assert!(held.brake_engaged(i));
+        }
+        let q0 = *held.joint_angles();
+        fall(&mut held, 0.5);
+        assert_eq!(*held.joint_angles(), q0, "locked joints do not move at all");
+        assert_eq!(*held.joint_velocities(), Vector6::zeros());
+
+        let mut free = FollowerPlant::new(&rig);
+        fall(&mut free, 0.5);
+        let sag = (free.joint_angles()[1] - q0[1]).abs();
+        assert!(sag > 0.01, "unbraked shoulder falls: {sag} rad");
+    }
+
+    #[test]
+    fn a_partly_braked_arm_moves_only_its_free_joints() {
+        let rig = FollowerRig::standard();
+        let mut p = FollowerPlant::new(&rig);
+        let q0 = *p.joint_angles();
+        p.set_brake(1, true); // shoulder locked, elbow free
+        fall(&mut p, 0.3);
+        assert_eq!(p.joint_angles()[1], q0[1]);
+        assert!((p.joint_angles()[2] - q0[2]).abs() > 1e-3, "elbow falls");
+        // Engaging the elbow's brake while it moves stops it at once.
+        assert!(p.joint_velocities()[2].abs() > 0.0);
+        p.set_brake(2, true);
+        p.step(&[0.0; 6], 1e-4);
+        assert_eq!(p.joint_velocities()[2], 0.0);
+        let q2 = p.joint_angles()[2];
+        fall(&mut p, 0.1);
+        assert_eq!(p.joint_angles()[2], q2);
+        // Released, it falls again.
+        p.set_brake(2, false);
+        fall(&mut p, 0.1);
+        assert_ne!(p.joint_angles()[2], q2);
     }
 }

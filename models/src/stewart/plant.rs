@@ -6,8 +6,16 @@
 //! in pose coordinates, `q̇ += h·q̈(q, q̇)`, then `q += h·q̇`, or classical RK4
 //! ([`Integrator`]) with the motor torques held over the step. The pose is the state; leg lengths and
 //! motor angles follow from it through the rigid transmission.
+//!
+//! **Brakes** ([`Plant::set_brake`]) lock legs at their length. With all six locked the
+//! platform is held (the legs determine the pose). With some locked, each step is
+//! integrated free and then projected back onto the constraint, M-weighted as an
+//! impulse would act: the pose is corrected so that the locked legs regain their
+//! lengths (one Newton step, `Δq = M⁻¹J_Lᵀ (J_L M⁻¹ J_Lᵀ)⁻¹ (ℓ*_L − ℓ_L)`), and the pose
+//! rate loses its component along the locked legs the same way. Engaging a moving leg
+//! is therefore an inelastic stop.
 
-use nalgebra::Vector6;
+use nalgebra::{Cholesky, Matrix6, Vector6};
 
 use super::dynamics::LeaderDynamics;
 use super::geometry::{twist_from_pose_rate, Pose, PoseRate, Twist};
@@ -38,7 +46,13 @@ pub struct LeaderMechanics {
     legs: Legs,
     leg_rates_m_s: Vector6<f64>,
     integrator: Integrator,
+    // Bit i: leg i's brake is engaged, holding it at `locked_lengths_m[i]`.
+    locked: u8,
+    locked_lengths_m: Vector6<f64>,
 }
+
+/// All six legs.
+const ALL_LEGS: u8 = 0x3F;
 
 impl LeaderMechanics {
     /// At rest in the neutral pose.
@@ -55,7 +69,30 @@ impl LeaderMechanics {
             legs: Legs::new(dynamics.geometry(), &pose),
             leg_rates_m_s: Vector6::zeros(),
             integrator: Integrator::default(),
+            locked: 0,
+            locked_lengths_m: Vector6::zeros(),
         }
+    }
+
+    /// Engage (true) or release leg `i`'s brake; an engaged brake holds the leg at the
+    /// length it has now.
+    pub fn set_brake(&mut self, i: usize, engaged: bool) {
+        if i >= 6 {
+            return;
+        }
+        if engaged {
+            if self.locked & (1 << i) == 0 {
+                self.locked_lengths_m[i] = self.legs.lengths_m[i];
+            }
+            self.locked |= 1 << i;
+        } else {
+            self.locked &= !(1 << i);
+        }
+    }
+
+    /// Bitmask of legs whose brake is engaged.
+    pub fn brakes(&self) -> u8 {
+        self.locked
     }
 
     /// The inertial model.
@@ -98,6 +135,42 @@ impl LeaderMechanics {
         self.pose = pose;
         self.rate = rate;
         self.refresh();
+        // Braked legs hold where the new pose puts them.
+        for i in (0..6).filter(|i| self.locked & (1 << i) != 0) {
+            self.locked_lengths_m[i] = self.legs.lengths_m[i];
+        }
+    }
+
+    /// Project the state onto the locked legs' constraint (see the module doc).
+    fn hold_locked_legs(&mut self) {
+        let locked = self.locked;
+        let Some(w) = Cholesky::new(self.dynamics.mass_matrix(&self.pose)).map(|c| c.inverse())
+        else {
+            return; // not reachable for a finite pose inside the stroke
+        };
+        // λ = (J_L W J_Lᵀ)⁻¹ r_L, as a 6×6 system with the free rows replaced by identity.
+        let correction = |j: &Matrix6<f64>, target: &Vector6<f64>| -> Option<Vector6<f64>> {
+            let mut s = j * w * j.transpose();
+            let mut r = *target;
+            for i in (0..6).filter(|i| locked & (1 << i) == 0) {
+                s.row_mut(i).fill(0.0);
+                s.column_mut(i).fill(0.0);
+                s[(i, i)] = 1.0;
+                r[i] = 0.0;
+            }
+            let lambda = Cholesky::new(s)?.solve(&r);
+            Some(w * j.transpose() * lambda)
+        };
+        let j = self.legs.pose_jacobian(&self.pose);
+        if let Some(dq) = correction(&j, &(self.locked_lengths_m - self.legs.lengths_m)) {
+            self.pose += dq;
+            self.refresh();
+        }
+        let j = self.legs.pose_jacobian(&self.pose);
+        if let Some(dv) = correction(&j, &(-self.leg_rates_m_s)) {
+            self.rate += dv;
+            self.refresh();
+        }
     }
 
     fn refresh(&mut self) {
@@ -174,6 +247,12 @@ impl LeaderMechanics {
     /// end-stop forces are added here), held over the step. Returns the end stops engaged
     /// after the step.
     pub fn step(&mut self, actuator_forces_n: &Vector6<f64>, dt_s: f64) -> u8 {
+        if self.locked == ALL_LEGS {
+            // Six locked legs fix the platform: nothing moves.
+            self.rate = PoseRate::zeros();
+            self.refresh();
+            return self.stop_forces_n().1;
+        }
         let f = actuator_forces_n;
         match self.integrator {
             Integrator::SymplecticEuler => {
@@ -196,6 +275,9 @@ impl LeaderMechanics {
             }
         }
         self.refresh();
+        if self.locked != 0 {
+            self.hold_locked_legs();
+        }
         self.stop_forces_n().1
     }
 
@@ -277,6 +359,14 @@ impl Plant for LeaderPlant {
         }
     }
 
+    fn set_brake(&mut self, i: usize, engaged: bool) {
+        self.mechanics.set_brake(i, engaged);
+    }
+
+    fn brake_engaged(&self, i: usize) -> bool {
+        i < 6 && self.mechanics.brakes() & (1 << i) != 0
+    }
+
     fn step(&mut self, terminal_voltage_v: &[f64; 6], dt_s: f64) -> StepReport {
         let mut report = StepReport::default();
         let mut forces = Vector6::zeros();
@@ -355,5 +445,61 @@ impl Plant for LeaderPlant {
                 .iter()
                 .map(Armature::magnetic_energy_j)
                 .sum::<f64>()
+    }
+}
+
+#[cfg(test)]
+mod brake_tests {
+    use super::*;
+
+    fn sag(plant: &mut LeaderPlant, seconds: f64) {
+        for i in 0..6 {
+            plant.set_open_circuit(i, true);
+        }
+        for _ in 0..(seconds / 1e-4).round() as usize {
+            plant.step(&[0.0; 6], 1e-4);
+        }
+    }
+
+    #[test]
+    fn six_engaged_brakes_hold_the_platform_and_none_let_it_sag() {
+        let rig = LeaderRig::paper();
+        let mut held = LeaderPlant::new(&rig);
+        for i in 0..6 {
+            held.set_brake(i, true);
+        }
+        let legs0 = held.mechanics().legs().lengths_m;
+        sag(&mut held, 0.3);
+        assert_eq!(held.mechanics().legs().lengths_m, legs0);
+
+        let mut free = LeaderPlant::new(&rig);
+        sag(&mut free, 0.3);
+        let moved = (free.mechanics().legs().lengths_m - legs0).amax();
+        assert!(moved > 1e-5, "back-drivable legs sag: {moved} m");
+    }
+
+    #[test]
+    fn locked_legs_keep_their_length_while_the_free_ones_move() {
+        let rig = LeaderRig::paper();
+        let mut p = LeaderPlant::new(&rig);
+        let legs0 = p.mechanics().legs().lengths_m;
+        for i in 0..3 {
+            p.set_brake(i, true);
+        }
+        assert!(p.brake_engaged(2) && !p.brake_engaged(3));
+        sag(&mut p, 0.3);
+        let legs = p.mechanics().legs().lengths_m;
+        for i in 0..3 {
+            assert!(
+                (legs[i] - legs0[i]).abs() < 1e-9,
+                "leg {i}: {}",
+                legs[i] - legs0[i]
+            );
+            assert!(p.motor_speed_rad_s(i).abs() < 1e-6, "leg {i} at rest");
+        }
+        let free = (3..6)
+            .map(|i| (legs[i] - legs0[i]).abs())
+            .fold(0.0, f64::max);
+        assert!(free > 1e-6, "free legs move: {free} m");
     }
 }
