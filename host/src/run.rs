@@ -327,6 +327,32 @@ where
     <L::Axis as ErrorType>::Error: core::fmt::Debug,
     <F::Axis as ErrorType>::Error: core::fmt::Debug,
 {
+    let mut record = Teleop::record(model.clone(), plan.period_s);
+    let first = run_phase(leader, follower, &mut record, plan, observer).await?;
+    let mut track = Teleop::track(model, record.into_recording());
+    let mut second = run_phase(leader, follower, &mut track, plan, observer).await?;
+    second.cycles += first.cycles;
+    second.workspace_violations += first.workspace_violations;
+    second.peak_current_a.0 = second.peak_current_a.0.max(first.peak_current_a.0);
+    second.peak_current_a.1 = second.peak_current_a.1.max(first.peak_current_a.1);
+    second.missing_feedback_cycles.0 += first.missing_feedback_cycles.0;
+    second.missing_feedback_cycles.1 += first.missing_feedback_cycles.1;
+    Ok(second)
+}
+
+/// Run one phase of `plan.phase_duration_s` with `teleop` (record or track). In the track
+/// phase the result's `speeds` hold Fig. 7's desired and actual twists.
+pub async fn run_phase<L: ControlCycle, F: ControlCycle>(
+    leader: &mut L,
+    follower: &mut F,
+    teleop: &mut Teleop,
+    plan: &RunPlan,
+    observer: &mut dyn Observer,
+) -> Result<Experiment, RunError>
+where
+    <L::Axis as ErrorType>::Error: core::fmt::Debug,
+    <F::Axis as ErrorType>::Error: core::fmt::Debug,
+{
     let mut pair = Pair {
         leader,
         follower,
@@ -341,67 +367,58 @@ where
             follower_kp_per_s,
         } => (leader_kp_per_s, follower_kp_per_s),
     };
+    let phase = teleop.phase();
     let mut out = Experiment::default();
-    let mut teleop = Teleop::record(model.clone(), plan.period_s);
-    for phase in [Phase::Record, Phase::Track] {
+    for _ in 0..n {
+        if observer.should_stop() {
+            return Err(RunError::Interrupted);
+        }
+        let (lp, lv, li) = read(pair.leader, "leader")?;
+        let (fp, fv, fi) = read(pair.follower, "follower")?;
+        check_faults(pair.leader, "leader", pair.cycles)?;
+        check_faults(pair.follower, "follower", pair.cycles)?;
+        let fb = Feedback {
+            leader_legs_m: lp.into(),
+            leader_leg_speeds_m_s: lv.into(),
+            follower_q_rad: fp.into(),
+            follower_qd_rad_s: fv.into(),
+        };
+        let (sp, rec) = teleop.step(&fb)?;
+        stage(
+            pair.leader,
+            "leader",
+            &sp.leader_legs_m,
+            &sp.leader_leg_speeds_m_s,
+            &lp,
+            plan.placement,
+            leader_kp,
+        )?;
+        stage(
+            pair.follower,
+            "follower",
+            &sp.follower_q_rad,
+            &sp.follower_qd_rad_s,
+            &fp,
+            plan.placement,
+            follower_kp,
+        )?;
+        let currents = AxisCurrents {
+            leader_a: li,
+            follower_a: fi,
+        };
+        out.peak_current_a.0 = li.iter().fold(out.peak_current_a.0, |m, x| m.max(x.abs()));
+        out.peak_current_a.1 = fi.iter().fold(out.peak_current_a.1, |m, x| m.max(x.abs()));
+        observer.cycle(phase, &fb, &sp, &rec, &currents);
         if phase == Phase::Track {
-            out.workspace_violations += teleop.workspace_violations;
-            let recording =
-                std::mem::replace(&mut teleop, Teleop::record(model.clone(), plan.period_s))
-                    .into_recording();
-            teleop = Teleop::track(model.clone(), recording);
+            out.speeds.push(
+                rec.t_s,
+                rec.follower_twist_desired,
+                rec.follower_twist_actual,
+            );
         }
-        for _ in 0..n {
-            if observer.should_stop() {
-                return Err(RunError::Interrupted);
-            }
-            let (lp, lv, li) = read(pair.leader, "leader")?;
-            let (fp, fv, fi) = read(pair.follower, "follower")?;
-            check_faults(pair.leader, "leader", pair.cycles)?;
-            check_faults(pair.follower, "follower", pair.cycles)?;
-            let fb = Feedback {
-                leader_legs_m: lp.into(),
-                leader_leg_speeds_m_s: lv.into(),
-                follower_q_rad: fp.into(),
-                follower_qd_rad_s: fv.into(),
-            };
-            let (sp, rec) = teleop.step(&fb)?;
-            stage(
-                pair.leader,
-                "leader",
-                &sp.leader_legs_m,
-                &sp.leader_leg_speeds_m_s,
-                &lp,
-                plan.placement,
-                leader_kp,
-            )?;
-            stage(
-                pair.follower,
-                "follower",
-                &sp.follower_q_rad,
-                &sp.follower_qd_rad_s,
-                &fp,
-                plan.placement,
-                follower_kp,
-            )?;
-            let currents = AxisCurrents {
-                leader_a: li,
-                follower_a: fi,
-            };
-            out.peak_current_a.0 = li.iter().fold(out.peak_current_a.0, |m, x| m.max(x.abs()));
-            out.peak_current_a.1 = fi.iter().fold(out.peak_current_a.1, |m, x| m.max(x.abs()));
-            observer.cycle(phase, &fb, &sp, &rec, &currents);
-            if phase == Phase::Track {
-                out.speeds.push(
-                    rec.t_s,
-                    rec.follower_twist_desired,
-                    rec.follower_twist_actual,
-                );
-            }
-            pair.cycle().await?;
-        }
+        pair.cycle().await?;
     }
-    out.workspace_violations += teleop.workspace_violations;
+    out.workspace_violations = teleop.workspace_violations;
     out.cycles = pair.cycles;
     out.missing_feedback_cycles = pair.missing;
     Ok(out)
