@@ -1,0 +1,488 @@
+//! Bring-up: from drives in any state to a configured, Operational, *disabled* rig.
+//!
+//! 1. NMT reset communication, wait for every boot-up (or "enter pre-operational" only);
+//! 2. on every node, read and check: device type 0x1000 = 0x00020192 (servo drive),
+//!    identity 0x1018 (if configured), supported modes 0x6502 ∋ the rig's mode, rated
+//!    current/torque 0x6075/0x6076 (the unit scaling);
+//! 3. only when every node passed: write 0x1006 (cycle period), 0x1017 (heartbeat
+//!    producer), 0x1016:1 (the host's heartbeat, consumed), the PDO mapping by the CiA 301
+//!    procedure, 0x607D (soft limits in counts), 0x6060 (mode), and read back 0x6061;
+//! 4. NMT start, and one SYNC whose feedback must come from every node.
+//!
+//! Nodes work in parallel (one SDO transfer in flight per node), steps in sequence. Every
+//! wait has a timeout on tokio's clock (the protocol clock of a lock-step rig does not
+//! move during bring-up), and every error names the bus, the node, the step, and what was
+//! expected against what was found. Nothing is enabled: call
+//! [`Cia402Rig::enable_all`] afterwards.
+
+use tether_canopen::cia402::OperationMode;
+use tether_canopen::master::WritePlan;
+use tether_canopen::nmt::{NmtCommand, Target};
+use tether_canopen::pdo::{Direction, COB_INVALID};
+use tether_canopen::sdo::{ObjectAddr, SdoData, SdoFailure};
+use tether_hal::axis::Mode;
+use tether_hal::time::Duration;
+use tokio::time::Instant as TokioInstant;
+
+use super::config::RigBusConfig;
+use super::core::{RigCore, SdoTicket};
+use super::error::{BringUpError, ConfigError, RigError, Step};
+use super::layout::{NodeLayout, PdoSetup};
+use super::rig::{Cia402Rig, Wake};
+use crate::bus::CanBus;
+use crate::clock::SharedClock;
+use crate::error::BusError;
+
+/// CiA 402 servo drive (device type 0x1000).
+pub const SERVO_DEVICE_TYPE: u32 = 0x0002_0192;
+
+/// One SDO operation of a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Op {
+    /// Read an object.
+    Read(ObjectAddr),
+    /// Write 1–4 bytes (little-endian `value`, `len` bytes).
+    Write(ObjectAddr, u32, u8),
+}
+
+/// The mode's CiA 402 code.
+pub fn operation_mode(mode: Mode) -> OperationMode {
+    match mode {
+        Mode::Position => OperationMode::CyclicSyncPosition,
+        Mode::Velocity => OperationMode::CyclicSyncVelocity,
+        Mode::Torque => OperationMode::CyclicSyncTorque,
+    }
+}
+
+/// The SDO writes that configure one PDO (CiA 301 §7.5.2.35 for a mapped one).
+pub(crate) fn pdo_writes(p: &PdoSetup) -> Result<Vec<Op>, ConfigError> {
+    let ci = p.dir.comm_index(p.num);
+    let cob = u32::from(p.cob_id & 0x7FF);
+    if !p.enabled {
+        return Ok(vec![Op::Write(
+            ObjectAddr::new(ci, 1),
+            COB_INVALID | cob,
+            4,
+        )]);
+    }
+    let mut plan = WritePlan::new();
+    plan.map_pdo(
+        p.dir,
+        p.num,
+        p.cob_id,
+        p.transmission_type,
+        &p.entries,
+        false,
+    )
+    .map_err(|e| ConfigError {
+        bus: String::new(),
+        field: "layout".into(),
+        why: e.to_string(),
+    })?;
+    let mut ops: Vec<Op> = (0..plan.len())
+        .filter_map(|k| plan.get(k))
+        .map(|w| Op::Write(w.addr, w.value, w.len))
+        .collect();
+    if p.dir == Direction::Tx {
+        // Inhibit time may change only while the PDO is disabled, i.e. here.
+        ops.push(Op::Write(ObjectAddr::new(ci, 3), p.inhibit_100us.into(), 2));
+        ops.push(Op::Write(
+            ObjectAddr::new(ci, 5),
+            p.event_timer_ms.into(),
+            2,
+        ));
+    }
+    ops.push(Op::Write(ObjectAddr::new(ci, 1), cob, 4));
+    Ok(ops)
+}
+
+/// The mapping writes of one node, every PDO.
+pub(crate) fn layout_writes(l: &NodeLayout) -> Result<Vec<Op>, ConfigError> {
+    let mut ops = Vec::new();
+    for p in &l.pdos {
+        ops.extend(pdo_writes(p)?);
+    }
+    Ok(ops)
+}
+
+struct Session<'r, B: CanBus> {
+    rig: &'r mut Cia402Rig<B>,
+}
+
+fn u32_of(d: &SdoData) -> u32 {
+    d.as_u32().unwrap_or(0)
+}
+
+impl<B: CanBus> Session<'_, B> {
+    fn bus(&self) -> String {
+        self.rig.name().to_string()
+    }
+
+    fn node(&self, axis: usize) -> u8 {
+        self.rig.core.axes()[axis].node().raw()
+    }
+
+    fn bus_err(&self, step: Step, source: BusError) -> BringUpError {
+        BringUpError::Bus {
+            bus: self.bus(),
+            step,
+            source,
+        }
+    }
+
+    fn mismatch(&self, axis: usize, step: Step, expected: String, found: String) -> BringUpError {
+        BringUpError::Mismatch {
+            bus: self.bus(),
+            node: self.node(axis),
+            step,
+            expected,
+            found,
+        }
+    }
+
+    /// Wait for one frame or `until`, and feed it.
+    async fn pump(&mut self, step: Step, until: TokioInstant) -> Result<bool, BringUpError> {
+        let now = self.rig.protocol_now();
+        self.rig.flush().await.map_err(|e| self.bus_err(step, e))?;
+        match self.rig.recv_until(until).await {
+            Ok(Wake::Frame(rx)) => {
+                self.rig.feed(now, &rx);
+                Ok(true)
+            }
+            Ok(Wake::Timeout) => Ok(false),
+            Err(e) => Err(self.bus_err(step, e)),
+        }
+    }
+
+    /// Run each axis' ops in order, all axes at once; the results of the reads.
+    async fn run(
+        &mut self,
+        step: Step,
+        ops: Vec<Vec<Op>>,
+    ) -> Result<Vec<Vec<SdoData>>, BringUpError> {
+        let n = ops.len();
+        let timeout = self.rig.config().sdo_timeout();
+        let mut next = vec![0usize; n];
+        let mut inflight: Vec<Option<(SdoTicket, TokioInstant, ObjectAddr)>> = vec![None; n];
+        let mut reads: Vec<Vec<SdoData>> = vec![Vec::new(); n];
+        loop {
+            for i in 0..n {
+                if inflight[i].is_some() || next[i] >= ops[i].len() {
+                    continue;
+                }
+                let op = ops[i][next[i]];
+                next[i] += 1;
+                let now = self.rig.protocol_now();
+                let (addr, started) = match op {
+                    Op::Read(a) => (a, self.rig.core.start_sdo_read(now, i, a)),
+                    Op::Write(a, v, len) => {
+                        let bytes = v.to_le_bytes();
+                        let len = usize::from(len.clamp(1, 4));
+                        (a, self.rig.core.start_sdo_write(now, i, a, &bytes[..len]))
+                    }
+                };
+                let ticket = started.map_err(|e| self.sdo_start_error(i, step, addr, e))?;
+                inflight[i] = Some((ticket, TokioInstant::now() + timeout, addr));
+            }
+            let Some(until) = inflight.iter().flatten().map(|f| f.1).min() else {
+                return Ok(reads);
+            };
+            let got = self.pump(step, until).await?;
+            for i in 0..n {
+                let Some((ticket, deadline, addr)) = inflight[i] else {
+                    continue;
+                };
+                if let Some(done) = self.rig.core.take_sdo_done(ticket) {
+                    inflight[i] = None;
+                    match done.result {
+                        Ok(d) => {
+                            if matches!(ops[i][next[i] - 1], Op::Read(_)) {
+                                reads[i].push(d);
+                            }
+                        }
+                        Err(failure) => return Err(self.sdo_error(i, step, addr, failure)),
+                    }
+                } else if !got && TokioInstant::now() >= deadline {
+                    return Err(self.sdo_error(i, step, addr, SdoFailure::Timeout));
+                }
+            }
+        }
+    }
+
+    fn sdo_error(
+        &self,
+        axis: usize,
+        step: Step,
+        addr: ObjectAddr,
+        failure: SdoFailure,
+    ) -> BringUpError {
+        BringUpError::Sdo {
+            bus: self.bus(),
+            node: self.node(axis),
+            step,
+            addr,
+            failure,
+        }
+    }
+
+    fn sdo_start_error(
+        &self,
+        axis: usize,
+        step: Step,
+        addr: ObjectAddr,
+        e: RigError,
+    ) -> BringUpError {
+        self.mismatch(
+            axis,
+            step,
+            format!("an idle SDO client for {addr}"),
+            e.to_string(),
+        )
+    }
+
+    /// Read one object from every node.
+    async fn read_all(
+        &mut self,
+        step: Step,
+        index: u16,
+        sub: u8,
+    ) -> Result<Vec<SdoData>, BringUpError> {
+        let n = self.rig.core.axes().len();
+        let ops = vec![vec![Op::Read(ObjectAddr::new(index, sub))]; n];
+        let r = self.run(step, ops).await?;
+        Ok(r.into_iter()
+            .map(|v| v.first().copied().unwrap_or(SdoData::new(&[])))
+            .collect())
+    }
+
+    async fn reset(&mut self) -> Result<(), BringUpError> {
+        let step = Step::ResetCommunication;
+        let opts = self.rig.config().bring_up;
+        if !opts.reset_communication {
+            self.rig
+                .core
+                .master_mut()
+                .nmt(NmtCommand::EnterPreOperational, Target::All);
+            self.rig.core.handle_timeout(self.rig.now());
+            let until = TokioInstant::now();
+            self.pump(step, until).await?;
+            return Ok(());
+        }
+        self.rig.core.clear_boot_seen();
+        self.rig
+            .core
+            .master_mut()
+            .nmt(NmtCommand::ResetCommunication, Target::All);
+        let now = self.rig.protocol_now();
+        self.rig.core.handle_timeout(now);
+        let waited = Duration::from_millis(opts.boot_timeout_ms.into());
+        let until = TokioInstant::now() + waited;
+        let n = self.rig.core.axes().len();
+        loop {
+            if (0..n).all(|i| self.rig.core.boot_seen(i)) {
+                return Ok(());
+            }
+            if !self.pump(step, until).await? {
+                let nodes = (0..n)
+                    .filter(|&i| !self.rig.core.boot_seen(i))
+                    .map(|i| self.node(i))
+                    .collect();
+                return Err(BringUpError::Silent {
+                    bus: self.bus(),
+                    step,
+                    nodes,
+                    waited_ms: waited.as_millis() as u64,
+                });
+            }
+        }
+    }
+
+    async fn check(&mut self) -> Result<(), BringUpError> {
+        let cfg: RigBusConfig = self.rig.config().clone();
+        let found = self.read_all(Step::DeviceType, 0x1000, 0).await?;
+        for (i, d) in found.iter().enumerate() {
+            if u32_of(d) != SERVO_DEVICE_TYPE {
+                return Err(self.mismatch(
+                    i,
+                    Step::DeviceType,
+                    format!("0x{SERVO_DEVICE_TYPE:08X} (CiA 402 servo drive)"),
+                    format!("0x{:08X}", u32_of(d)),
+                ));
+            }
+        }
+        if let Some(id) = cfg.identity {
+            let vendors = self.read_all(Step::Identity, 0x1018, 1).await?;
+            let products = self.read_all(Step::Identity, 0x1018, 2).await?;
+            for (i, (v, p)) in vendors.iter().zip(&products).enumerate() {
+                let (v, p) = (u32_of(v), u32_of(p));
+                if (v, p) != (id.vendor_id, id.product_code) {
+                    return Err(self.mismatch(
+                        i,
+                        Step::Identity,
+                        format!(
+                            "vendor id 0x{:08X}, product code 0x{:08X}",
+                            id.vendor_id, id.product_code
+                        ),
+                        format!("vendor id 0x{v:08X}, product code 0x{p:08X}"),
+                    ));
+                }
+            }
+        }
+        let mode = operation_mode(cfg.mode);
+        let supported = self.read_all(Step::SupportedModes, 0x6502, 0).await?;
+        for (i, d) in supported.iter().enumerate() {
+            if u32_of(d) & mode.supported_bit() == 0 {
+                return Err(self.mismatch(
+                    i,
+                    Step::SupportedModes,
+                    format!("{mode:?} (bit 0x{:X})", mode.supported_bit()),
+                    format!("supported modes 0x{:08X}", u32_of(d)),
+                ));
+            }
+        }
+        let currents = self.read_all(Step::RatedValues, 0x6075, 0).await?;
+        let torques = self.read_all(Step::RatedValues, 0x6076, 0).await?;
+        for (i, (c, t)) in currents.iter().zip(&torques).enumerate() {
+            let (c, t) = (u32_of(c), u32_of(t));
+            if c == 0 || t == 0 {
+                return Err(self.mismatch(
+                    i,
+                    Step::RatedValues,
+                    "non-zero rated current and torque".into(),
+                    format!("{c} mA, {t} mN·m"),
+                ));
+            }
+            self.rig.core.set_rating(i, c, t);
+        }
+        Ok(())
+    }
+
+    async fn configure(&mut self) -> Result<(), BringUpError> {
+        let cfg: RigBusConfig = self.rig.config().clone();
+        let hb = cfg.heartbeat;
+        let host = (u32::from(hb.host_node_id) << 16) | u32::from(hb.host_timeout_ms);
+        let comm = vec![
+            Op::Write(ObjectAddr::new(0x1006, 0), cfg.cycle_period_us, 4),
+            Op::Write(ObjectAddr::new(0x1017, 0), hb.drive_period_ms.into(), 2),
+            Op::Write(ObjectAddr::new(0x1016, 1), host, 4),
+        ];
+        let n = cfg.axes.len();
+        self.run(Step::Communication, vec![comm; n]).await?;
+        let mut maps = Vec::with_capacity(n);
+        for l in self.rig.core.layouts() {
+            maps.push(layout_writes(l).map_err(|mut e| {
+                e.bus = cfg.name.clone();
+                e
+            })?);
+        }
+        self.run(Step::PdoMapping, maps).await?;
+        if cfg.bring_up.write_position_limits {
+            let mut ops = Vec::with_capacity(n);
+            for (i, a) in self.rig.core.axes().iter().enumerate() {
+                let l = a.config().soft_limits;
+                let (lo, hi) =
+                    a.scaling()
+                        .limits_counts(l.min, l.max)
+                        .map_err(|_| ConfigError {
+                            bus: cfg.name.clone(),
+                            field: format!("axes[{i}].soft_limits"),
+                            why: "the limits do not fit the drive's 32-bit position".into(),
+                        })?;
+                ops.push(vec![
+                    Op::Write(ObjectAddr::new(0x607D, 1), lo as u32, 4),
+                    Op::Write(ObjectAddr::new(0x607D, 2), hi as u32, 4),
+                ]);
+            }
+            self.run(Step::PositionLimits, ops).await?;
+        }
+        let mode = operation_mode(cfg.mode) as i8;
+        let ops = vec![
+            vec![
+                Op::Write(ObjectAddr::new(0x6060, 0), u32::from(mode as u8), 1),
+                Op::Read(ObjectAddr::new(0x6061, 0)),
+            ];
+            n
+        ];
+        let shown = self.run(Step::Mode, ops).await?;
+        for (i, r) in shown.iter().enumerate() {
+            let got = r
+                .first()
+                .map(|d| d.as_slice().first().copied().unwrap_or(0) as i8);
+            if got != Some(mode) {
+                return Err(self.mismatch(
+                    i,
+                    Step::Mode,
+                    format!("modes of operation display {mode}"),
+                    format!("{got:?}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    async fn start(&mut self) -> Result<(), BringUpError> {
+        self.rig
+            .core
+            .master_mut()
+            .nmt(NmtCommand::Start, Target::All);
+        let now = self.rig.protocol_now();
+        self.rig.core.handle_timeout(now);
+        // The first cycles prove every node is Operational: only then do TPDOs flow.
+        let mut missing = u64::MAX;
+        for _ in 0..3 {
+            match self.rig.run_cycle().await {
+                Ok(r) => missing &= r.missing_feedback,
+                Err(RigError::Bus { source, .. }) => return Err(self.bus_err(Step::Start, source)),
+                Err(RigError::Stalled { waited_ms, .. }) => {
+                    let nodes = (0..self.rig.core.axes().len())
+                        .map(|i| self.node(i))
+                        .collect();
+                    return Err(BringUpError::Silent {
+                        bus: self.bus(),
+                        step: Step::Start,
+                        nodes,
+                        waited_ms,
+                    });
+                }
+                Err(e) => {
+                    return Err(self.mismatch(
+                        0,
+                        Step::Start,
+                        "a first cycle".into(),
+                        e.to_string(),
+                    ))
+                }
+            }
+            if missing == 0 {
+                return Ok(());
+            }
+        }
+        let i = missing.trailing_zeros() as usize;
+        Err(self.mismatch(
+            i,
+            Step::Start,
+            "cyclic feedback (TPDOs) after NMT start".into(),
+            "none in 3 cycles".into(),
+        ))
+    }
+}
+
+/// Bring a rig bus up: check every drive, configure it, start it; nothing is enabled.
+///
+/// `clock` is the protocol clock of a real-time rig (and the origin of a lock-step rig's
+/// virtual time).
+pub async fn bring_up<B: CanBus>(
+    bus: B,
+    config: RigBusConfig,
+    clock: SharedClock,
+) -> Result<Cia402Rig<B>, BringUpError> {
+    let core = RigCore::new(config)?;
+    let mut rig = Cia402Rig::new(bus, core, clock);
+    let mut s = Session { rig: &mut rig };
+    s.reset().await?;
+    s.check().await?;
+    s.configure().await?;
+    s.start().await?;
+    rig.core.start_running();
+    Ok(rig)
+}
