@@ -13,10 +13,11 @@ rig with only node 1 alive, lock-step by SYNC. Python produces the SYNC (``netwo
 and writes the communication cycle period 0x1006 by SDO; each SYNC advances the simulation
 by that period, so the run does not depend on how fast the (emulated) machine is.
 
-What it does: boot-up, SDO reads of identity and statusword, the drive's PDO configuration
-read by SDO and compared with the EDS defaults, PDO remapping with python's ``PdoMap.save``,
-NMT operational, ``BaseNode402`` through the CiA 402 state machine to OPERATION ENABLED,
-cyclic synchronous velocity, a velocity step over RPDO and TPDOs that follow it.
+What it does: boot-up; SDO reads of identity and statusword, abort codes, a segmented
+download; the drive's PDO configuration read by SDO and compared with the EDS defaults;
+PDO remapping with python's ``PdoMap.save``; NMT operational; ``BaseNode402`` through the
+CiA 402 state machine to OPERATION ENABLED; cyclic synchronous velocity, a velocity step
+over RPDO and TPDOs that follow it; NMT reset communication back to the EDS defaults.
 """
 
 import math
@@ -109,6 +110,34 @@ def sdo_checks(node):
     assert node.sdo[0x6502].raw & 0x380 == 0x380
 
 
+def sdo_protocol(node):
+    """SDO services and CiA 301 abort codes as an independent client sees them."""
+    def abort_of(call):
+        with pytest.raises(canopen.SdoAbortedError) as e:
+            call()
+        return e.value.code
+
+    def block_upload():
+        with node.sdo.open(0x1018, 1, "rb", block_transfer=True) as f:
+            f.read()
+
+    cases = [
+        ("no such object", lambda: node.sdo.upload(0x2FFF, 0), 0x06020000),
+        ("no such sub-index", lambda: node.sdo.upload(0x1018, 7), 0x06090011),
+        ("read-only", lambda: node.sdo.download(0x6041, 0, b"\x00\x00"), 0x06010002),
+        ("length too high", lambda: node.sdo.download(0x1017, 0, b"\x01\0\0\0"), 0x06070012),
+        ("unsupported mode", lambda: node.sdo.download(0x6060, 0, b"\x03"), 0x06090030),
+        ("above HighLimit", lambda: node.sdo.download(0x605A, 0, b"\x09\x00"), 0x06090031),
+        ("block transfer", block_upload, 0x05040001),
+    ]
+    got = {what: abort_of(call) for what, call, _ in cases}
+    want = {what: code for what, _, code in cases}
+    assert got == want, {k: hex(v) for k, v in got.items()}
+    node.sdo.download(0x1017, 0, (250).to_bytes(2, "little"), force_segment=True)
+    assert node.sdo[0x1017].raw == 250, "segmented download"
+    node.sdo[0x1017].raw = 100
+
+
 def pdo_config_matches_eds(node):
     """The drive's PDO configuration after boot, read by SDO, is what the EDS says."""
     node.tpdo.read()
@@ -152,6 +181,7 @@ def test_python_canopen_runs_the_drive_in_csv(drive):
     node, network, proc, booted = drive
     t = time.monotonic()
     sdo_checks(node)
+    sdo_protocol(node)
     pdo_config_matches_eds(node)
     remap(node)
     node.sdo[0x1006].raw = CYCLE_US  # lock-step: simulated time per SYNC
