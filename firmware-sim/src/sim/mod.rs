@@ -1,5 +1,14 @@
-//! The simulated hardware: peripherals backed by the plant models, and (later) the rigs and
-//! the `tether-sim` process that run six drive firmwares per plant.
+//! The simulated hardware: peripherals backed by the plant models, the rigs (six drive
+//! firmwares per plant), their descriptions, and the runners that put a rig on a bus.
+//!
+//! - [`peripherals`]: PWM, pins, encoder, current and supply sense as plain registers;
+//! - [`rig`]: [`rig::SimRig`], sans-I/O: frames, time and faults in, frames out;
+//! - [`config`]: the sim rig descriptions (`rigs/*-sim.toml`);
+//! - [`runner`]: lock-step and real-time runners over any `tether_drivers::CanBus`;
+//! - [`inprocess`]: a rig on an in-process bus endpoint, on its own thread.
 
+pub mod config;
+pub mod inprocess;
 pub mod peripherals;
 pub mod rig;
+pub mod runner;

@@ -6,6 +6,16 @@
 //! voltages, step the plant. Drives' protocol timers (heartbeat, SDO timeouts) fire at
 //! their deadlines inside the interval being simulated.
 //!
+//! Holding brakes: a drive's brake is engaged whenever its bridge enable pin is low (CiA
+//! 402: outside Operation enabled and the quick-stop / fault-reaction ramps) and when the
+//! drive is dead ([`AxisFaults::silent`]); the plant then locks that axis
+//! ([`Plant::set_brake`]). So a rig whose drives are not yet enabled holds its pose
+//! instead of falling.
+//!
+//! Faults can be injected at once ([`SimRig::set_faults`]) or scheduled for a simulated
+//! time ([`SimRig::schedule_fault`]); scheduled ones take effect at the first physics step
+//! at or after their time.
+//!
 //! The rig is sans-I/O too: frames in through [`SimRig::handle_frame`], frames out through
 //! [`SimRig::poll_transmit`], time through [`SimRig::advance_to`]. The lock-step and
 //! real-time runners in [`super::runner`] are the only places that know about buses and
@@ -33,6 +43,27 @@ pub struct AxisFaults {
     pub encoder_stuck: bool,
     /// Added to the current sense reading, A (looks like an over-current).
     pub current_offset_a: f32,
+}
+
+/// One change to an axis' injected faults (what a scheduled fault does).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FaultChange {
+    /// Set or clear [`AxisFaults::silent`].
+    Silent(bool),
+    /// Set or clear [`AxisFaults::encoder_stuck`].
+    EncoderStuck(bool),
+    /// Set [`AxisFaults::current_offset_a`], A.
+    CurrentOffsetA(f32),
+}
+
+impl FaultChange {
+    fn apply(self, f: &mut AxisFaults) {
+        match self {
+            FaultChange::Silent(on) => f.silent = on,
+            FaultChange::EncoderStuck(on) => f.encoder_stuck = on,
+            FaultChange::CurrentOffsetA(a) => f.current_offset_a = a,
+        }
+    }
 }
 
 /// Settings of a simulated rig.
@@ -81,18 +112,32 @@ pub struct SimRig<P: Plant> {
     step: Duration,
     stats: RigStats,
     last_report: StepReport,
+    // Bit i: axis i's brake is engaged (mirrors what the plant was told).
+    brakes: u8,
+    // Scheduled fault changes, sorted by time (stable: same-time changes in given order).
+    schedule: Vec<(Instant, usize, FaultChange)>,
 }
 
 impl<P: Plant> SimRig<P> {
     /// Build the rig: six drives flashed with `params`, sensors latched from the plant's
-    /// initial state, not yet booted.
+    /// initial state, brakes engaged, not yet booted.
     pub fn new(
         plant: P,
         params: DriveParams,
         settings: RigSettings,
     ) -> Result<Self, FirmwareError> {
+        Self::with_axis_params(plant, [params; 6], settings)
+    }
+
+    /// [`Self::new`] with parameters per axis (a rig whose motors differ, like the PUMA's).
+    /// The encoder resolution and current-loop period of each are taken from `settings`.
+    pub fn with_axis_params(
+        mut plant: P,
+        params: [DriveParams; 6],
+        settings: RigSettings,
+    ) -> Result<Self, FirmwareError> {
         let mut drives = Vec::with_capacity(6);
-        for (axis, &id) in settings.node_ids.iter().enumerate() {
+        for (axis, (&id, params)) in settings.node_ids.iter().zip(params).enumerate() {
             let node = NodeId::new(id).ok_or(FirmwareError::Parameter(
                 0x0000,
                 id,
@@ -121,6 +166,9 @@ impl<P: Plant> SimRig<P> {
             p.cascade.current_period_s = settings.physics_step_s as f32;
             drives.push(DriveFirmware::new(node, p, board)?);
         }
+        for i in 0..6 {
+            plant.set_brake(i, true); // every bridge starts disabled
+        }
         let mut rig = SimRig {
             plant,
             drives,
@@ -130,6 +178,8 @@ impl<P: Plant> SimRig<P> {
             step: Duration::from_nanos((settings.physics_step_s * 1e9).round() as u64),
             stats: RigStats::default(),
             last_report: StepReport::default(),
+            brakes: 0x3F,
+            schedule: Vec::new(),
         };
         rig.latch_sensors();
         Ok(rig)
@@ -137,6 +187,7 @@ impl<P: Plant> SimRig<P> {
 
     /// Boot every drive (boot-up messages go out).
     pub fn boot(&mut self) {
+        self.apply_due_faults();
         let now = self.time;
         for (d, f) in self.drives.iter_mut().zip(&self.faults) {
             if !f.silent {
@@ -168,6 +219,73 @@ impl<P: Plant> SimRig<P> {
     /// What the rig did so far.
     pub fn stats(&self) -> RigStats {
         self.stats
+    }
+
+    /// The settings the rig was built with.
+    pub fn settings(&self) -> &RigSettings {
+        &self.settings
+    }
+
+    /// The physics step.
+    pub fn physics_step(&self) -> Duration {
+        self.step
+    }
+
+    /// Bitmask of axes whose holding brake is engaged.
+    pub fn brakes(&self) -> u8 {
+        self.brakes
+    }
+
+    /// The faults injected on axis `axis` now.
+    pub fn faults(&self, axis: usize) -> Option<AxisFaults> {
+        self.faults.get(axis).copied()
+    }
+
+    /// The communication cycle period 0x1006 of the first live drive (the host writes it
+    /// at bring-up; every drive of a rig gets the same), `None` while it is 0.
+    pub fn communication_cycle_period(&self) -> Option<Duration> {
+        let d = self.live_drive()?;
+        let us = d.node().od().read_u32(0x1006, 0).ok()?;
+        (us > 0).then(|| Duration::from_micros(u64::from(us)))
+    }
+
+    /// The COB-ID the drives take as SYNC (0x1005 of the first live drive, default 0x080).
+    pub fn sync_cob_id(&self) -> u16 {
+        self.live_drive()
+            .and_then(|d| d.node().od().read_u32(0x1005, 0).ok())
+            .map_or(0x080, |v| (v & 0x7FF) as u16)
+    }
+
+    fn live_drive(&self) -> Option<&DriveFirmware<SimBoard>> {
+        self.drives
+            .iter()
+            .zip(&self.faults)
+            .find(|(_, f)| !f.silent)
+            .map(|(d, _)| d)
+    }
+
+    /// Schedule a fault change on axis `axis` for simulated time `at` (applied at the first
+    /// physics step at or after it; at once if `at` has passed). Out-of-range axes are
+    /// ignored.
+    pub fn schedule_fault(&mut self, at: Instant, axis: usize, change: FaultChange) {
+        if axis >= 6 {
+            return;
+        }
+        let pos = self.schedule.partition_point(|(t, _, _)| *t <= at);
+        self.schedule.insert(pos, (at, axis, change));
+        self.apply_due_faults();
+    }
+
+    fn apply_due_faults(&mut self) {
+        while let Some(&(t, axis, change)) = self.schedule.first() {
+            if t > self.time {
+                break;
+            }
+            self.schedule.remove(0);
+            let mut f = self.faults[axis];
+            change.apply(&mut f);
+            self.set_faults(axis, f);
+        }
     }
 
     /// Inject (or clear) faults on axis `axis`.
@@ -203,9 +321,13 @@ impl<P: Plant> SimRig<P> {
     /// drives produce meanwhile wait in their queues: drain [`Self::poll_transmit`] after.
     pub fn advance_to(&mut self, t: Instant) {
         while self.time + self.step <= t {
+            if !self.schedule.is_empty() {
+                self.apply_due_faults();
+            }
             self.fire_timers();
-            self.physics_step();
+            self.step_physics();
         }
+        self.apply_due_faults();
         self.fire_timers();
     }
 
@@ -226,13 +348,15 @@ impl<P: Plant> SimRig<P> {
         }
     }
 
-    fn physics_step(&mut self) {
+    fn step_physics(&mut self) {
         let now = self.time;
         let supply = self.settings.supply_v;
         let mut volts = [0.0f64; 6];
+        let mut brakes = 0u8;
         for (i, (d, f)) in self.drives.iter_mut().zip(&self.faults).enumerate() {
             if f.silent {
                 self.plant.set_open_circuit(i, true); // a dead drive's bridge is off
+                brakes |= 1 << i; // and its spring-applied brake holds
                 continue;
             }
             d.tick(now);
@@ -241,8 +365,18 @@ impl<P: Plant> SimRig<P> {
             volts[i] = if b.enable.is_high() {
                 (a - c) * supply
             } else {
+                brakes |= 1 << i;
                 0.0
             };
+        }
+        if brakes != self.brakes {
+            for i in 0..6 {
+                let engaged = brakes & (1 << i) != 0;
+                if engaged != (self.brakes & (1 << i) != 0) {
+                    self.plant.set_brake(i, engaged);
+                }
+            }
+            self.brakes = brakes;
         }
         let dt = self.settings.physics_step_s;
         self.last_report = self.plant.step(&volts, dt);
