@@ -55,3 +55,6 @@ pub use layout::{FrameBudget, NodeLayout, PdoLayout, PdoSetup};
 pub use rig::Cia402Rig;
 pub use scale::Scaling;
 pub use stats::{Summary, TimingStats};
+
+#[cfg(test)]
+mod tests;

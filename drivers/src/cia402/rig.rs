@@ -166,12 +166,16 @@ impl<B: CanBus> Cia402Rig<B> {
         }
     }
 
-    /// Feed every frame already waiting.
-    pub(crate) fn drain(&mut self, now: Instant) -> Result<(), BusError> {
+    /// Feed the frames already waiting; with `to_completion`, stop right after the frame
+    /// that completes this cycle's feedback. True if the feedback is complete.
+    pub(crate) fn drain(&mut self, now: Instant, to_completion: bool) -> Result<bool, BusError> {
         loop {
+            if to_completion && self.core.feedback_complete() {
+                return Ok(true);
+            }
             match self.bus.try_recv() {
                 Ok(Some(rx)) => self.feed(now, &rx),
-                Ok(None) => return Ok(()),
+                Ok(None) => return Ok(self.core.feedback_complete()),
                 Err(e) if e.is_transient() => self.stats.bus_errors += 1,
                 Err(e) => return Err(e),
             }
@@ -204,7 +208,11 @@ impl<B: CanBus> Cia402Rig<B> {
             Pacing::RealTime => Some(self.wait_deadline(period).await),
         };
         let now = self.protocol_now();
-        self.drain(now).map_err(|e| self.bus_error(e))?;
+        let lockstep = deadline.is_none();
+        if !lockstep {
+            // Real time: act on everything that came in since the last cycle.
+            self.drain(now, false).map_err(|e| self.bus_error(e))?;
+        }
         self.core.begin_cycle(now);
         let out = TokioInstant::now();
         if let Some(t) = self.last_feedback_in.take() {
@@ -228,8 +236,6 @@ impl<B: CanBus> Cia402Rig<B> {
             }
             (Pacing::RealTime, None) => None,
         };
-        let now = self.protocol_now();
-        self.drain(now).map_err(|e| self.bus_error(e))?;
         if let Some(t) = last_in {
             self.stats
                 .feedback_latency
@@ -281,6 +287,11 @@ impl<B: CanBus> Cia402Rig<B> {
 
     /// Lock-step: until every expected feedback is in; once some came, a quiet bus for
     /// the settle time ends the wait; nothing at all within the watchdog is an error.
+    ///
+    /// Frames are handled in bus order and the wait stops right after the frame that
+    /// completes the feedback; whatever the simulator sent after it is handled in the next
+    /// cycle, after that cycle's frames went out. So what the host sends is a function of
+    /// the frame sequence alone, however threads are scheduled: deterministic lock-step.
     async fn wait_lockstep(
         &mut self,
         now: Instant,
@@ -291,8 +302,7 @@ impl<B: CanBus> Cia402Rig<B> {
         let settle = Duration::from_micros(self.core.config().cycle.lockstep_settle_us.into());
         let mut last_in = None;
         loop {
-            self.drain(now).map_err(|e| self.bus_error(e))?;
-            if self.core.feedback_complete() {
+            if self.drain(now, true).map_err(|e| self.bus_error(e))? {
                 return Ok(last_in.or(Some(TokioInstant::now())));
             }
             let until = if self.core.any_feedback() {

@@ -1,0 +1,176 @@
+//! The simulated leader rig (six drive firmwares on the Stewart platform) as a host test
+//! sees it, and a small lock-step pump that puts it on an in-process bus.
+//!
+//! The pump is a stand-in for `tether_firmware_sim::sim::runner`, which was not committed
+//! when these tests were written: on every frame it feeds the rig; on SYNC it simulates one
+//! cycle period; then it sends everything the drives queued, in one burst (no await in
+//! between), so a host on the same current-thread runtime sees each step whole.
+
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+use tether_canopen::CanMsg;
+use tether_drivers::cia402::{AxisConfig, Pacing, RigBusConfig, SoftLimits};
+use tether_drivers::{CanAnyFrame, CanBus, VirtualEndpoint};
+use tether_firmware_sim::control::{CascadeConfig, LagParams, PidGains};
+use tether_firmware_sim::drive::{DriveParams, MotorRating, Protection};
+use tether_firmware_sim::sim::rig::{RigSettings, SimRig};
+use tether_hal::axis::{AxisKind, Mode};
+use tether_models::plant::Plant;
+use tether_models::stewart::{LeaderPlant, LeaderRig};
+
+/// Encoder counts per motor revolution of the simulated drives.
+pub const COUNTS_PER_REV: u32 = 4096;
+
+/// Stewart leg drive tuning (as `firmware-sim/tests/support` has it).
+pub fn leader_params() -> DriveParams {
+    let pid = |kp, ki, limit| PidGains {
+        kp,
+        ki,
+        kd: 0.0,
+        derivative_filter_s: 0.0,
+        output_limit: limit,
+    };
+    DriveParams {
+        cascade: CascadeConfig {
+            current: pid(1.4, 22_000.0, 24.0),
+            speed: pid(0.03, 4.0, 3.4),
+            position: pid(100.0, 0.0, 1800.0),
+            lag: Some(LagParams {
+                t1_s: 0.02,
+                t2_s: 0.04,
+            }),
+            current_period_s: 100e-6,
+            speed_divider: 2,
+            position_divider: 5,
+            counts_per_revolution: COUNTS_PER_REV,
+            speed_filter_s: 0.3e-3,
+            back_emf_feedforward_v_s_per_rad: 0.011746,
+        },
+        motor: MotorRating {
+            rated_current_a: 3.4,
+            torque_constant_n_m_per_a: 0.0117,
+        },
+        protection: Protection {
+            over_current_trip_a: 5.0,
+            supply_min_v: 18.0,
+            supply_max_v: 30.0,
+            following_error_window_rad: 50.0,
+            following_error_timeout_ms: 50,
+            quick_stop_deceleration_rad_s2: 20_000.0,
+        },
+        heartbeat_ms: 100,
+    }
+}
+
+/// Rig settings: nodes 1–6, 100 µs physics, 24 V.
+pub fn settings() -> RigSettings {
+    RigSettings {
+        node_ids: [1, 2, 3, 4, 5, 6],
+        physics_step_s: 100e-6,
+        supply_v: 24.0,
+        counts_per_revolution: COUNTS_PER_REV,
+        pwm_steps: 4000,
+        current_sense_full_scale_a: 10.0,
+        current_noise_a: 0.0,
+    }
+}
+
+/// The leader rig in its neutral pose, not yet booted.
+pub fn leader_sim() -> SimRig<LeaderPlant> {
+    SimRig::new(
+        LeaderPlant::new(&LeaderRig::paper()),
+        leader_params(),
+        settings(),
+    )
+    .expect("leader rig builds")
+}
+
+/// Half the travel the soft limits allow either side of the neutral leg length, m.
+pub const SOFT_TRAVEL_M: f64 = 0.015;
+
+/// The six legs: count 0 is the neutral length (the drives count from where they booted).
+pub fn leader_axes(plant: &LeaderPlant) -> Vec<AxisConfig> {
+    let r = 1.0 / plant.mechanics().dynamics().motor_rad_per_leg_m();
+    (0..6)
+        .map(|i| {
+            let l0 = plant.neutral_lengths_m()[i];
+            AxisConfig {
+                node_id: i as u8 + 1,
+                kind: AxisKind::Linear,
+                counts_per_revolution: COUNTS_PER_REV,
+                load_per_motor_rad: r,
+                load_at_zero_count: l0,
+                soft_limits: SoftLimits {
+                    min: l0 - SOFT_TRAVEL_M,
+                    max: l0 + SOFT_TRAVEL_M,
+                },
+                max_step: 0.5e-3,
+                max_effort: None,
+            }
+        })
+        .collect()
+}
+
+/// The leader bus: six CSP legs, packed layout, 2 ms lock-step.
+pub fn leader_config(plant: &LeaderPlant) -> RigBusConfig {
+    let mut c = RigBusConfig::new("leader", leader_axes(plant), Mode::Position, 2000);
+    c.pacing = Pacing::LockStep { watchdog_ms: 2000 };
+    c
+}
+
+/// A rig being pumped in lock-step on its own task.
+pub struct LockStepSim<P: Plant> {
+    rig: Arc<Mutex<SimRig<P>>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl<P: Plant> LockStepSim<P> {
+    /// The rig, to look at the plant or inject faults (between cycles).
+    pub fn rig(&self) -> MutexGuard<'_, SimRig<P>> {
+        self.rig.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+impl<P: Plant> Drop for LockStepSim<P> {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+/// Boot `rig` and pump it from `endpoint`: each SYNC simulates `period`.
+pub fn spawn_lockstep<P>(
+    mut rig: SimRig<P>,
+    endpoint: VirtualEndpoint,
+    period: Duration,
+) -> LockStepSim<P>
+where
+    P: Plant + Send + 'static,
+{
+    rig.boot();
+    let rig = Arc::new(Mutex::new(rig));
+    let shared = Arc::clone(&rig);
+    let task = tokio::spawn(async move {
+        loop {
+            let rx = match endpoint.recv().await {
+                Ok(rx) => rx,
+                Err(e) if e.is_transient() => continue,
+                Err(_) => return,
+            };
+            let Some(m) = CanMsg::from_frame(&rx.frame) else {
+                continue;
+            };
+            let mut r = shared.lock().unwrap_or_else(|p| p.into_inner());
+            r.handle_frame(&m);
+            if m.id() == tether_canopen::cob::SYNC {
+                let t = r.time() + period;
+                r.advance_to(t);
+            }
+            while let Some(f) = r.poll_transmit::<CanAnyFrame>() {
+                // An in-process send fails only for FD or error frames, which drives never make.
+                let _ = endpoint.send_now(&f);
+            }
+        }
+    });
+    LockStepSim { rig, task }
+}
