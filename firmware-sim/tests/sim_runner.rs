@@ -1,0 +1,321 @@
+//! The runners over an in-process bus, driven by a tiny scripted CANopen master: lock-step
+//! determinism, the SYNC period from 0x1006 (and its fallback and absence), frame drops,
+//! real time on tokio's clock.
+
+use std::time::Duration as StdDuration;
+
+use tether_canopen::master::{Master, MasterEvent};
+use tether_canopen::nmt::{NmtCommand, Target};
+use tether_canopen::sdo::{ObjectAddr, SdoClientEvent};
+use tether_canopen::NodeId;
+use tether_drivers::{CanAnyFrame, CanBus, Clock, ManualClock, VirtualBus, VirtualEndpoint};
+use tether_firmware_sim::sim::config::{BuiltRig, RigKind, SimRigConfig};
+use tether_firmware_sim::sim::inprocess;
+use tether_firmware_sim::sim::rig::SimRig;
+use tether_firmware_sim::sim::runner::{self, Mode, RunOptions, SimError, SimReport};
+use tether_hal::can::{standard_raw, Frame};
+use tether_hal::time::Duration;
+use tether_hal::Instant;
+use tether_models::stewart::LeaderPlant;
+
+fn leader() -> SimRig<LeaderPlant> {
+    match SimRigConfig::builtin(RigKind::Leader)
+        .unwrap()
+        .build()
+        .unwrap()
+    {
+        BuiltRig::Leader(r) => r,
+        BuiltRig::Follower(_) => unreachable!(),
+    }
+}
+
+fn node(id: u8) -> NodeId {
+    NodeId::new(id).unwrap()
+}
+
+fn raw_id(f: &CanAnyFrame) -> u16 {
+    standard_raw(f.id()).expect("standard ids only")
+}
+
+/// The scripted host: a CANopen master on an endpoint, logging what it receives.
+struct Host {
+    ep: VirtualEndpoint,
+    master: Master<8>,
+    clock: ManualClock,
+    log: Vec<(u16, Vec<u8>)>,
+    events: Vec<MasterEvent>,
+}
+
+impl Host {
+    fn new(ep: VirtualEndpoint, clock: ManualClock) -> Self {
+        let mut master = Master::new();
+        for id in 1..=6 {
+            master.add_node(node(id), None).unwrap();
+        }
+        Host {
+            ep,
+            master,
+            clock,
+            log: Vec::new(),
+            events: Vec::new(),
+        }
+    }
+
+    async fn flush(&mut self) {
+        while let Some(f) = self.master.poll_transmit::<CanAnyFrame>() {
+            self.ep.send(&f).await.unwrap();
+        }
+    }
+
+    async fn recv_one(&mut self) -> CanAnyFrame {
+        let rx = tokio::time::timeout(StdDuration::from_secs(10), self.ep.recv())
+            .await
+            .expect("the simulator answers")
+            .unwrap();
+        self.log.push((raw_id(&rx.frame), rx.frame.data().to_vec()));
+        self.master.handle_frame(self.clock.now(), &rx.frame);
+        while let Some(e) = self.master.poll_event() {
+            self.events.push(e);
+        }
+        rx.frame
+    }
+
+    async fn until(&mut self, mut done: impl FnMut(&CanAnyFrame) -> bool) {
+        while !done(&self.recv_one().await) {}
+    }
+
+    async fn sdo_write(&mut self, id: u8, index: u16, sub: u8, data: &[u8]) {
+        let now = self.clock.now();
+        self.master
+            .sdo_write(now, node(id), ObjectAddr::new(index, sub), data)
+            .unwrap();
+        self.flush().await;
+        self.until(|f| raw_id(f) == 0x580 + u16::from(id)).await;
+        match self.events.pop() {
+            Some(MasterEvent::Sdo {
+                event: SdoClientEvent::WriteDone { .. },
+                ..
+            }) => {}
+            other => panic!("write 0x{index:04X}:{sub} to node {id}: {other:?}"),
+        }
+    }
+
+    /// SYNC, then wait for the twelve synchronous TPDOs it triggers.
+    async fn sync_cycle(&mut self) {
+        self.master.sync_now();
+        self.flush().await;
+        let mut tpdos = 0;
+        self.until(|f| {
+            tpdos += usize::from(matches!(raw_id(f), 0x181..=0x186 | 0x281..=0x286));
+            tpdos == 12
+        })
+        .await;
+    }
+
+    async fn boot_ups(&mut self) {
+        let mut n = 0;
+        self.until(|f| {
+            n += usize::from((0x701..=0x706).contains(&raw_id(f)) && f.data() == [0]);
+            n == 6
+        })
+        .await;
+    }
+}
+
+struct Setup {
+    host: Host,
+    sim: inprocess::SimHandle<LeaderPlant>,
+}
+
+fn setup(opts: impl FnOnce(&mut RunOptions)) -> Setup {
+    let clock = ManualClock::new(Instant::ZERO);
+    let bus = VirtualBus::builder("leader").clock(clock.clone()).build();
+    let sim_ep = bus.endpoint("sim");
+    let host_ep = bus.endpoint("host");
+    let mut o = RunOptions::new(Mode::LockStep);
+    o.clock = Some(clock.clone());
+    opts(&mut o);
+    let sim = inprocess::spawn(leader(), sim_ep, o).unwrap();
+    Setup {
+        host: Host::new(host_ep, clock),
+        sim,
+    }
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .unwrap()
+}
+
+/// Bring-up with 0x1006 = `period_us`, leg 2 in CSV at 700 rad/s, then `cycles` SYNCs.
+fn scripted_run(period_us: u32, cycles: usize) -> (Vec<(u16, Vec<u8>)>, SimReport) {
+    let Setup { mut host, sim } = setup(|_| {});
+    rt().block_on(async {
+        host.boot_ups().await;
+        for id in 1..=6 {
+            host.sdo_write(id, 0x1006, 0, &period_us.to_le_bytes())
+                .await;
+        }
+        host.master.nmt(NmtCommand::Start, Target::All);
+        host.flush().await;
+        host.sdo_write(2, 0x6060, 0, &[9]).await;
+        for cw in [0x06u16, 0x07, 0x0F] {
+            host.sdo_write(2, 0x6040, 0, &cw.to_le_bytes()).await;
+        }
+        let v = (700.0 * 4096.0 / std::f64::consts::TAU) as i32;
+        host.sdo_write(2, 0x60FF, 0, &v.to_le_bytes()).await;
+        for _ in 0..cycles {
+            host.sync_cycle().await;
+        }
+    });
+    let report = sim.stop().unwrap();
+    (host.log, report)
+}
+
+#[test]
+fn lock_step_runs_give_identical_frame_logs() {
+    let (log_a, report_a) = scripted_run(1000, 300);
+    let (log_b, report_b) = scripted_run(1000, 300);
+    assert!(log_a.len() > 300 * 12, "{} frames", log_a.len());
+    let heartbeats = log_a
+        .iter()
+        .filter(|(id, d)| *id == 0x702 && d == &[0x05])
+        .count();
+    // At 100 and 200 ms; the one at 300 ms goes out after the last TPDOs the script
+    // waits for.
+    assert_eq!(heartbeats, 2, "operational heartbeats of node 2");
+    assert_eq!(log_a, log_b, "same frames in, same frames out");
+    assert_eq!(report_a, report_b, "same physics, bit for bit");
+    assert!(
+        report_a.rig.peak_motor_speed_rad_s > 600.0,
+        "{:?}",
+        report_a.rig
+    );
+}
+
+#[test]
+fn lock_step_advances_one_0x1006_period_per_sync() {
+    let (_, report) = scripted_run(2000, 50);
+    assert_eq!(report.sim_time, Instant::from_micros(100_000));
+    assert_eq!(
+        report.rig.steps, 1000,
+        "20 physics steps of 100 µs per SYNC"
+    );
+    assert_eq!(report.runner.syncs, 50);
+}
+
+#[test]
+fn lock_step_without_a_period_falls_back_or_stops_with_a_clear_error() {
+    // No 0x1006, a fallback of 1.5 ms: 10 SYNCs are 15 ms.
+    let Setup { mut host, sim } = setup(|o| o.fallback_period = Some(Duration::from_micros(1500)));
+    rt().block_on(async {
+        host.boot_ups().await;
+        for _ in 0..10 {
+            host.master.sync_now();
+            host.flush().await;
+        }
+        host.sdo_write(1, 0x1017, 0, &100u16.to_le_bytes()).await; // a round trip: done
+    });
+    assert_eq!(sim.stop().unwrap().sim_time, Instant::from_micros(15_000));
+
+    // Neither: the first SYNC ends the run.
+    let Setup { mut host, sim } = setup(|_| {});
+    rt().block_on(async {
+        host.boot_ups().await;
+        host.master.sync_now();
+        host.flush().await;
+        for _ in 0..1000 {
+            if sim.is_finished() {
+                break;
+            }
+            tokio::time::sleep(StdDuration::from_millis(5)).await;
+        }
+    });
+    assert!(sim.is_finished(), "the run ended by itself");
+    let err = sim.stop().unwrap_err();
+    assert!(matches!(err, SimError::NoPeriod { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("0x1006") && msg.contains("--period-ms"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn the_drop_rate_drops_about_that_fraction_each_way() {
+    let Setup { mut host, sim } = setup(|o| {
+        o.drop_rate = 0.2;
+        o.fallback_period = Some(Duration::from_millis(1));
+    });
+    rt().block_on(async {
+        // Boot-ups may be dropped: wait for silence instead of counting. Three NMT starts:
+        // one is enough to get the TPDOs going.
+        for _ in 0..3 {
+            host.master.nmt(NmtCommand::Start, Target::All);
+            host.flush().await;
+        }
+        for _ in 0..1000 {
+            host.master.sync_now();
+            host.flush().await;
+        }
+        while tokio::time::timeout(StdDuration::from_millis(300), host.ep.recv())
+            .await
+            .is_ok()
+        {}
+    });
+    let r = sim.stop().unwrap().runner;
+    let total_in = r.frames_in + r.dropped_in;
+    assert_eq!(total_in, 1003, "every frame counted: {r:?}");
+    let frac_in = r.dropped_in as f64 / total_in as f64;
+    let frac_out = r.dropped_out as f64 / (r.dropped_out + r.frames_out) as f64;
+    eprintln!(
+        "drop rate 0.2: in {frac_in:.3} of {total_in}, out {frac_out:.3} of {}",
+        r.frames_out + r.dropped_out
+    );
+    assert!((0.17..0.23).contains(&frac_in), "{frac_in}");
+    assert!((0.18..0.22).contains(&frac_out), "{frac_out}");
+    assert!(r.frames_out > 5000, "TPDOs flowed: {r:?}");
+    assert!(r.syncs + 3 >= r.frames_in && r.syncs < r.frames_in, "{r:?}");
+}
+
+#[test]
+fn real_time_follows_tokio_time_and_reports_lag() {
+    let bus = VirtualBus::new("leader");
+    let sim_ep = bus.endpoint("sim");
+    let host_ep = bus.endpoint("host");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .start_paused(true)
+        .build()
+        .unwrap();
+    let mut rig = leader();
+    let (stats, heartbeats) = rt.block_on(async {
+        let mut opts = RunOptions::new(Mode::RealTime);
+        opts.max_lag = Some(Duration::from_millis(50));
+        let stop = tokio::time::sleep(StdDuration::from_millis(350));
+        let host = async {
+            let mut hb = Vec::new();
+            let start = tokio::time::Instant::now();
+            while let Ok(Ok(rx)) =
+                tokio::time::timeout(StdDuration::from_millis(400), host_ep.recv()).await
+            {
+                if raw_id(&rx.frame) == 0x701 && rx.frame.data() == [0x7F] {
+                    hb.push(start.elapsed());
+                }
+            }
+            hb
+        };
+        let (stats, hb) = tokio::join!(runner::run(&mut rig, &sim_ep, &mut opts, stop), host);
+        (stats.unwrap(), hb)
+    });
+    // 350 ms of tokio time is 350 ms of simulated time, to within a slice.
+    let t = rig.time().as_secs_f64();
+    assert!((0.349..=0.3505).contains(&t), "sim time {t}");
+    // Pre-operational heartbeats of node 1 every 100 ms.
+    let ms: Vec<u128> = heartbeats.iter().map(|d| d.as_millis()).collect();
+    assert_eq!(ms, [100, 200, 300], "{ms:?}");
+    assert!(stats.lag.samples >= 600, "{:?}", stats.lag);
+    assert!(stats.lag.max < Duration::from_millis(1), "{:?}", stats.lag);
+}
