@@ -20,15 +20,16 @@
 //! use tether_hal::cycle::ControlCycle;
 //!
 //! let mut rig = bring_up(bus, config, Arc::new(MonotonicClock)).await?;
-//! rig.enable_all().await?;
-//! loop {
-//!     for axis in rig.axes() {
-//!         let x = axis.position()?;
+//! rig.enable_all().await?; // the drives hold where they were
+//! let start: Vec<f64> = rig.axes().iter().map(|a| a.position()).collect::<Result<_, _>>()?;
+//! for k in 0..1000 {
+//!     let t = k as f64 * 0.002;
+//!     for (axis, x0) in rig.axes().iter_mut().zip(&start) {
+//!         let x = x0 + 0.001 * (std::f64::consts::TAU * 0.5 * t).sin();
 //!         axis.set_command(Command::Position { position: x, velocity_ff: 0.0 })?;
 //!     }
-//!     let report = rig.cycle().await?;
+//!     let report = rig.cycle().await?; // RPDOs, SYNC, TPDOs
 //!     if report.missing_feedback != 0 { /* some axis' sample is older */ }
-//! #   break;
 //! }
 //! # Ok(()) }
 //! ```
