@@ -32,7 +32,7 @@ async fn sdo_reads_complete_during_cycling_without_losing_a_tpdo() {
         rig.start_sdo_read(0, 0x1000, 0).is_err(),
         "one transfer per node at a time"
     );
-    let mut results = vec![None; 6];
+    let mut results = [None; 6];
     let mut cycles = 0;
     while results.iter().any(Option::is_none) {
         let r = rig.cycle().await.unwrap();
