@@ -201,9 +201,12 @@ impl<B: Board> DriveFirmware<B> {
             self.publish_status(now);
             return;
         };
-        if let Some(last) = self.last_raw_count {
+        match self.last_raw_count {
             // Two's-complement difference of the wrapping counter.
-            self.position_counts += i64::from(raw.wrapping_sub(last) as i32);
+            Some(last) => self.position_counts += i64::from(raw.wrapping_sub(last) as i32),
+            // The counter's value at the first reading is the position: the counter is
+            // referenced (homed) to the axis zero, as the simulator's encoder is.
+            None => self.position_counts = i64::from(raw as i32),
         }
         self.last_raw_count = Some(raw);
         let m = Measurement {

@@ -1,0 +1,249 @@
+//! The run configuration (`config/*.toml`): timing, both rigs and their buses, the
+//! controller. Paths inside are relative to the file that names them. Errors name the file,
+//! the key and what was expected.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use tether_drivers::cia402::{AxisConfig, Pacing, RigBusConfig, SoftLimits};
+use tether_hal::axis::{AxisKind, Mode};
+use tether_host::run::LoopPlacement;
+use tether_host::teleop::{DampingSettings, TeleopSettings};
+use tether_models::plant::Plant;
+
+/// A configuration that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not valid TOML, or not the expected shape.
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's account (line, column, key, what was expected).
+        message: String,
+    },
+    /// A value breaks a rule.
+    #[error("{path}: key `{key}`: {expected}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Dotted key.
+        key: String,
+        /// What was expected.
+        expected: String,
+    },
+}
+
+/// How a rig's bus is reached.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Transport {
+    /// The in-process virtual bus with the simulator in the same process (embedded default).
+    InProcess,
+    /// A SocketCAN interface (a real adapter, or vcan with `tether-sim` on the other end).
+    Socketcan {
+        /// Interface name, e.g. `can0`, `vcan0`.
+        interface: String,
+    },
+}
+
+/// Pacing as written in the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PacingName {
+    /// Each SYNC advances a lock-step simulator by one period: deterministic.
+    LockStep,
+    /// Wall-clock deadlines: hardware in the loop, or `tether-sim --mode real-time`.
+    RealTime,
+}
+
+/// One rig's section.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSection {
+    /// The simulator description of this rig (plant file, drives, node ids), relative to
+    /// the config file. The controller takes the rig's kinematics and unit scaling from it.
+    pub sim: PathBuf,
+    /// How the bus is reached.
+    pub transport: Transport,
+    /// Nominal bitrate, bit/s (for the bus-load figures).
+    #[serde(default = "default_bitrate")]
+    pub bitrate_bit_s: f64,
+    /// Largest set-point change per cycle, m (leader) or rad (follower).
+    pub max_step: f64,
+}
+
+fn default_bitrate() -> f64 {
+    1e6
+}
+
+/// `[run]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    /// SYNC period, µs.
+    pub period_us: u32,
+    /// Each phase's duration, s.
+    pub phase_duration_s: f64,
+    /// Pacing.
+    pub pacing: PacingName,
+    /// Where the position loops run.
+    #[serde(default = "default_placement")]
+    pub placement: LoopPlacement,
+    /// Output folder, relative to the config file unless absolute.
+    pub output_dir: PathBuf,
+    /// The λ policies to run the experiment with, one run each (fixed and adaptive, to
+    /// compare them).
+    pub dampings: Vec<DampingSettings>,
+}
+
+fn default_placement() -> LoopPlacement {
+    LoopPlacement::Drive
+}
+
+/// The whole file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Timing, outputs, λ policies.
+    pub run: RunSection,
+    /// The Stewart platform.
+    pub leader: RigSection,
+    /// The PUMA 560.
+    pub follower: RigSection,
+    /// The controller (damping is taken from `run.dampings`).
+    #[serde(default)]
+    pub teleop: TeleopSettings,
+    /// Where the file was (paths resolve against its folder).
+    #[serde(skip)]
+    pub origin: PathBuf,
+}
+
+impl RunConfig {
+    /// Load and check a configuration file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parse a configuration text claiming to come from `origin`.
+    pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        let mut c: RunConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        c.origin = origin.to_path_buf();
+        let bad = |key: &str, expected: String| ConfigError::Invalid {
+            path: origin.to_path_buf(),
+            key: key.to_string(),
+            expected,
+        };
+        if !(500..=100_000).contains(&c.run.period_us) {
+            return Err(bad(
+                "run.period_us",
+                format!("500..=100000 µs, found {}", c.run.period_us),
+            ));
+        }
+        if !(c.run.phase_duration_s.is_finite() && c.run.phase_duration_s > 1.0) {
+            return Err(bad(
+                "run.phase_duration_s",
+                format!(
+                    "a duration > 1 s (metrics skip the first second), found {}",
+                    c.run.phase_duration_s
+                ),
+            ));
+        }
+        if c.run.dampings.is_empty() {
+            return Err(bad("run.dampings", "at least one λ policy".into()));
+        }
+        for (rig, s) in [("leader", &c.leader), ("follower", &c.follower)] {
+            if !(s.max_step.is_finite() && s.max_step > 0.0) {
+                return Err(bad(
+                    &format!("{rig}.max_step"),
+                    format!("a step > 0, found {}", s.max_step),
+                ));
+            }
+            if !(s.bitrate_bit_s.is_finite() && s.bitrate_bit_s >= 10e3) {
+                return Err(bad(
+                    &format!("{rig}.bitrate_bit_s"),
+                    format!("≥ 10000 bit/s, found {}", s.bitrate_bit_s),
+                ));
+            }
+        }
+        Ok(c)
+    }
+
+    /// A path named in the file, resolved against the file's folder.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.origin.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+
+    /// The pacing as the drivers take it.
+    pub fn pacing(&self) -> Pacing {
+        match self.run.pacing {
+            PacingName::LockStep => Pacing::LockStep { watchdog_ms: 5000 },
+            PacingName::RealTime => Pacing::RealTime,
+        }
+    }
+
+    /// The drive mode the placement needs.
+    pub fn mode(&self) -> Mode {
+        match self.run.placement {
+            LoopPlacement::Drive => Mode::Position,
+            LoopPlacement::Host { .. } => Mode::Velocity,
+        }
+    }
+}
+
+/// A rig bus configuration from a plant's own transmission (its initial state fixes the
+/// load position at count 0) and limits: what `tether demo` uses for the simulated rigs.
+#[allow(clippy::too_many_arguments)] // every argument is one named property of the rig
+pub fn rig_bus_from_plant<P: Plant>(
+    name: &str,
+    plant: &P,
+    kind: AxisKind,
+    node_ids: [u8; 6],
+    counts_per_revolution: u32,
+    limits: [(f64, f64); 6],
+    max_step: f64,
+    mode: Mode,
+    period_us: u32,
+    pacing: Pacing,
+) -> RigBusConfig {
+    let axes = (0..6)
+        .map(|i| {
+            let per = plant.axis_per_motor_rad(i);
+            AxisConfig {
+                node_id: node_ids[i],
+                kind,
+                counts_per_revolution,
+                load_per_motor_rad: per,
+                load_at_zero_count: plant.axis_position(i) - plant.motor_angle_rad(i) * per,
+                soft_limits: SoftLimits {
+                    min: limits[i].0,
+                    max: limits[i].1,
+                },
+                max_step,
+                max_effort: None,
+            }
+        })
+        .collect();
+    let mut c = RigBusConfig::new(name, axes, mode, period_us);
+    c.pacing = pacing;
+    c
+}

@@ -1,0 +1,136 @@
+//! Per-cycle telemetry to CSV (off the control thread) and a progress bar.
+
+use std::path::Path;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use tether_host::run::{AxisCurrents, Observer};
+use tether_host::telemetry::{RecordError, RecordStats, Recorder};
+use tether_host::teleop::{CycleRecord, Feedback, Phase, Setpoints};
+
+/// Writes one CSV row per cycle and drives the progress bar.
+pub struct TelemetryObserver {
+    recorder: Recorder,
+    progress: ProgressBar,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+fn header() -> String {
+    let mut cols = vec!["phase".to_string(), "t_s".to_string()];
+    for i in 1..=6 {
+        cols.push(format!("leader{i}_cmd_m"));
+        cols.push(format!("leader{i}_m"));
+        cols.push(format!("leader{i}_m_s"));
+        cols.push(format!("leader{i}_a"));
+    }
+    for i in 1..=6 {
+        cols.push(format!("follower{i}_cmd_rad"));
+        cols.push(format!("follower{i}_rad"));
+        cols.push(format!("follower{i}_rad_s"));
+        cols.push(format!("follower{i}_a"));
+    }
+    for axis in [
+        "vx_m_s", "vy_m_s", "vz_m_s", "wx_rad_s", "wy_rad_s", "wz_rad_s",
+    ] {
+        cols.push(format!("desired_{axis}"));
+        cols.push(format!("actual_{axis}"));
+    }
+    cols.push("lambda".into());
+    cols.push("manipulability_m3".into());
+    cols.join(",")
+}
+
+impl TelemetryObserver {
+    /// Telemetry to `path`, a bar over `total_cycles`, stopping when `stop` is set.
+    pub fn create(
+        path: &Path,
+        total_cycles: u64,
+        label: &str,
+        stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+        show_progress: bool,
+    ) -> Result<Self, RecordError> {
+        let recorder = Recorder::create(path, &[header()], 1 << 16)?;
+        let progress = if show_progress {
+            let pb = ProgressBar::new(total_cycles);
+            pb.set_style(
+                ProgressStyle::with_template("{prefix:>24} [{bar:40}] {pos}/{len} cycles {msg}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+            );
+            pb.set_prefix(label.to_string());
+            pb
+        } else {
+            ProgressBar::hidden()
+        };
+        Ok(TelemetryObserver {
+            recorder,
+            progress,
+            stop,
+        })
+    }
+
+    /// Flush and close the file; returns the line counts.
+    pub fn finish(&mut self) -> Result<RecordStats, RecordError> {
+        self.progress.finish_and_clear();
+        self.recorder.finish()
+    }
+}
+
+impl Observer for TelemetryObserver {
+    fn cycle(
+        &mut self,
+        phase: Phase,
+        fb: &Feedback,
+        sp: &Setpoints,
+        rec: &CycleRecord,
+        i: &AxisCurrents,
+    ) {
+        use std::fmt::Write as _;
+        let mut s = String::with_capacity(1024);
+        let _ = write!(
+            s,
+            "{},{:.6}",
+            if phase == Phase::Record { 1 } else { 2 },
+            rec.t_s
+        );
+        for k in 0..6 {
+            let _ = write!(
+                s,
+                ",{:.9},{:.9},{:.9},{:.5}",
+                sp.leader_legs_m[k],
+                fb.leader_legs_m[k],
+                fb.leader_leg_speeds_m_s[k],
+                i.leader_a[k]
+            );
+        }
+        for k in 0..6 {
+            let _ = write!(
+                s,
+                ",{:.9},{:.9},{:.9},{:.5}",
+                sp.follower_q_rad[k],
+                fb.follower_q_rad[k],
+                fb.follower_qd_rad_s[k],
+                i.follower_a[k]
+            );
+        }
+        for k in 0..6 {
+            let _ = write!(
+                s,
+                ",{:.9},{:.9}",
+                rec.follower_twist_desired[k], rec.follower_twist_actual[k]
+            );
+        }
+        let _ = write!(s, ",{:.6},{:.6}", rec.lambda, rec.manipulability);
+        self.recorder.record(s);
+        self.progress.inc(1);
+        if self.progress.position().is_multiple_of(500) {
+            self.progress.set_message(match phase {
+                Phase::Record => "phase 1 (record)",
+                Phase::Track => "phase 2 (track)",
+            });
+        }
+    }
+
+    fn should_stop(&self) -> bool {
+        self.stop.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}

@@ -1,0 +1,107 @@
+//! `tether demo` end to end, as a user runs it: both rigs simulated in-process, lock-step,
+//! both phases; the criteria checked on what it writes.
+
+use std::path::Path;
+use std::process::Command;
+
+fn demo(out: &Path) -> serde_json::Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let status = Command::new(env!("CARGO_BIN_EXE_tether"))
+        .current_dir(&root)
+        .args(["demo", "--quiet", "--out"])
+        .arg(out)
+        .status()
+        .expect("tether runs");
+    assert!(status.success(), "tether demo failed: {status}");
+    let text = std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json");
+    serde_json::from_str(&text).expect("valid JSON")
+}
+
+#[test]
+fn demo_tracks_within_five_percent() {
+    let a = tempfile::tempdir().unwrap();
+    let ma = demo(a.path());
+    let runs = ma["experiment"]["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2, "fixed and adaptive λ");
+    for r in runs {
+        let worst = r["worst_percent"].as_f64().unwrap();
+        assert!(worst <= 5.0, "{}: worst axis {worst} % > 5 %", r["damping"]);
+        for f in r["files"].as_array().unwrap() {
+            let p = a.path().join(f.as_str().unwrap());
+            assert!(
+                p.metadata().map(|m| m.len() > 1000).unwrap_or(false),
+                "{} missing or empty",
+                p.display()
+            );
+        }
+        assert_eq!(
+            r["telemetry"]["dropped"].as_u64(),
+            Some(0),
+            "telemetry lines dropped"
+        );
+    }
+    // The telemetry files are identical too (the physics is bit-for-bit repeatable).
+    let t = "telemetry-phase2-2-adaptive.csv";
+    assert_eq!(
+        std::fs::read(a.path().join(t)).unwrap(),
+        std::fs::read(b.path().join(t)).unwrap()
+    );
+    for bus in ["bus-leader.log", "bus-follower.log"] {
+        let log = std::fs::read_to_string(a.path().join(bus)).unwrap();
+        assert!(log.lines().count() > 10_000, "{bus} too short");
+        assert!(
+            log.starts_with("(0.000000) vcan"),
+            "{bus} is candump -l format"
+        );
+    }
+}
+
+#[test]
+fn bad_config_is_exit_2_naming_the_file_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("bad.toml");
+    let good =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/demo.toml"))
+            .unwrap();
+    std::fs::write(&cfg, good.replace("period_us = 2000", "period_us = 20")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tether"))
+        .args(["demo", "--quiet", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("run.period_us"),
+        "{err}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_tether"))
+        .args(["demo", "--config", "/nonexistent.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.toml"));
+}
+
+#[test]
+fn bus_load_states_bits_per_cycle_and_load() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = Command::new(env!("CARGO_BIN_EXE_tether"))
+        .current_dir(&root)
+        .args(["bus-load", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for bus in v.as_array().unwrap() {
+        let load = bus["steady"]["load"].as_f64().unwrap();
+        let bits = bus["steady"]["nominal_bits"].as_f64().unwrap();
+        // SYNC + 3 packed target frames + 6 feedback frames is at least 1270 bits.
+        assert!(bits >= 1270.0, "{bits}");
+        assert!(load > 0.5 && load < 1.0, "2 ms on 1 Mbit/s: {load}");
+    }
+}
