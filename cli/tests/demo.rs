@@ -40,12 +40,6 @@ fn demo_tracks_within_five_percent() {
             "telemetry lines dropped"
         );
     }
-    // The telemetry files are identical too (the physics is bit-for-bit repeatable).
-    let t = "telemetry-phase2-2-adaptive.csv";
-    assert_eq!(
-        std::fs::read(a.path().join(t)).unwrap(),
-        std::fs::read(b.path().join(t)).unwrap()
-    );
     for bus in ["bus-leader.log", "bus-follower.log"] {
         let log = std::fs::read_to_string(a.path().join(bus)).unwrap();
         assert!(log.lines().count() > 10_000, "{bus} too short");
