@@ -14,7 +14,7 @@ use tether_drivers::cia402::{AxisConfig, Pacing, RigBusConfig, SoftLimits};
 use tether_drivers::{CanAnyFrame, CanBus, VirtualEndpoint};
 use tether_firmware_sim::control::{CascadeConfig, LagParams, PidGains};
 use tether_firmware_sim::drive::{DriveParams, MotorRating, Protection};
-use tether_firmware_sim::sim::rig::{RigSettings, SimRig};
+use tether_firmware_sim::sim::rig::{AxisFaults, RigSettings, SimRig};
 use tether_hal::axis::{AxisKind, Mode};
 use tether_models::plant::Plant;
 use tether_models::stewart::{LeaderPlant, LeaderRig};
@@ -173,4 +173,102 @@ where
         }
     });
     LockStepSim { rig, task }
+}
+
+/// A rig pumped in lock-step on its own OS thread, the way a simulator process (or
+/// `tether_firmware_sim::sim::inprocess`) runs: on SYNC it first sends what the drives
+/// queued at the SYNC (their TPDOs), then simulates the period and sends the rest, with
+/// seeded random pauses of up to `jitter` before each burst. A host that is lock-step
+/// deterministic sees the same thing however the threads interleave.
+pub struct ThreadedSim<P: Plant> {
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<SimRig<P>>>,
+}
+
+impl<P: Plant> ThreadedSim<P> {
+    /// Stop the pump and give the rig back.
+    pub fn stop(mut self) -> Option<SimRig<P>> {
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        self.thread.take().and_then(|t| t.join().ok())
+    }
+}
+
+impl<P: Plant> Drop for ThreadedSim<P> {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Boot `rig` and pump it from `endpoint` on a thread of its own. Each entry of `faults`
+/// (simulated time, axis, faults) is injected at the start of the period containing it.
+pub fn spawn_threaded<P>(
+    mut rig: SimRig<P>,
+    endpoint: VirtualEndpoint,
+    period: Duration,
+    jitter: Duration,
+    seed: u64,
+    mut faults: Vec<(Duration, usize, AxisFaults)>,
+) -> ThreadedSim<P>
+where
+    P: Plant + Send + 'static,
+{
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let thread = std::thread::spawn(move || {
+        let mut state = seed;
+        let mut pause = move || {
+            // SplitMix64: a reproducible schedule of pauses per seed.
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            let frac = ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64;
+            std::thread::sleep(jitter.mul_f64(frac));
+        };
+        let send_all = |r: &mut SimRig<P>| {
+            while let Some(f) = r.poll_transmit::<CanAnyFrame>() {
+                let _ = endpoint.send_now(&f);
+            }
+        };
+        rig.boot();
+        send_all(&mut rig);
+        while !flag.load(Ordering::Acquire) {
+            let rx = match endpoint.try_recv() {
+                Ok(Some(rx)) => rx,
+                Ok(None) => {
+                    std::thread::sleep(Duration::from_micros(20));
+                    continue;
+                }
+                Err(_) => continue,
+            };
+            let Some(m) = CanMsg::from_frame(&rx.frame) else {
+                continue;
+            };
+            rig.handle_frame(&m);
+            if m.id() == tether_canopen::cob::SYNC {
+                pause();
+                send_all(&mut rig);
+                let t = rig.time() + period;
+                faults.retain(|&(at, axis, f)| {
+                    let due = tether_hal::Instant::ZERO + at < t;
+                    if due {
+                        rig.set_faults(axis, f);
+                    }
+                    !due
+                });
+                rig.advance_to(t);
+                pause();
+            }
+            send_all(&mut rig);
+        }
+        rig
+    });
+    ThreadedSim {
+        stop,
+        thread: Some(thread),
+    }
 }

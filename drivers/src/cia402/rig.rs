@@ -264,7 +264,9 @@ impl<B: CanBus> Cia402Rig<B> {
         let mut k = self.rt_next;
         let now = TokioInstant::now();
         if now > at(k) + period {
-            let behind = u64::try_from((now - at(k)).as_nanos() / u128::from(p_ns)).unwrap_or(0);
+            // A whole period late or more: skip to the next grid point still ahead.
+            let late = (now - at(k)).as_nanos();
+            let behind = u64::try_from(late.div_ceil(u128::from(p_ns))).unwrap_or(0);
             self.stats.skipped_cycles += behind;
             k += behind;
         }

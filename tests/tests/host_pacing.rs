@@ -1,0 +1,168 @@
+//! Cycle pacing: real-time deadlines on tokio's (here paused) clock with skipped cycles
+//! counted when the controller is late, determinism of lock-step runs across threads, and a dead
+//! simulator turned into an error that names the bus.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use tether_drivers::cia402::{bring_up, Pacing, RigBusConfig, RigError};
+use tether_drivers::{TokioClock, VirtualBus, VirtualEndpoint};
+use tether_firmware_sim::sim::rig::AxisFaults;
+use tether_hal::axis::{Command, Encoder, Error, ErrorKind, MotorDrive};
+use tether_hal::cycle::ControlCycle;
+use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep, spawn_threaded};
+
+#[tokio::test(start_paused = true)]
+async fn real_time_cycles_sit_on_the_deadline_grid_and_late_controllers_skip() {
+    let bus = VirtualBus::new("leader");
+    let sim_rig = leader_sim();
+    let mut config = leader_config(sim_rig.plant());
+    config.pacing = Pacing::RealTime;
+    let _sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
+    let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+        .await
+        .expect("bring-up");
+    rig.enable_all().await.expect("enable");
+    let mut last = rig.cycle().await.unwrap().sync_time;
+    for _ in 0..200 {
+        let r = rig.cycle().await.unwrap();
+        assert_eq!(r.missing_feedback, 0);
+        assert_eq!(r.sync_time - last, Duration::from_millis(2), "on the grid");
+        last = r.sync_time;
+    }
+    assert_eq!(rig.stats().deadline_misses, 0);
+    assert_eq!(rig.stats().skipped_cycles, 0);
+    // The controller stalls for 5 ms: the next SYNC goes at the next free grid point,
+    // two periods are counted skipped.
+    tokio::time::sleep(Duration::from_millis(5)).await;
+    let r = rig.cycle().await.unwrap();
+    assert_eq!(r.sync_time - last, Duration::from_millis(6));
+    assert_eq!(rig.stats().skipped_cycles, 2);
+    assert_eq!(r.missing_feedback, 0);
+    let json = serde_json::to_string(rig.stats()).unwrap();
+    assert!(json.contains("\"pacing\":\"real_time\""), "{json}");
+}
+
+/// Enable and move a little in lock-step; what the host saw, cycle by cycle.
+async fn lockstep_run(
+    host: VirtualEndpoint,
+    config: RigBusConfig,
+) -> Vec<(u64, u64, u64, Vec<i32>, Vec<(u16, u64)>)> {
+    let mut rig = bring_up(host, config, Arc::new(TokioClock::new()))
+        .await
+        .expect("bring-up");
+    rig.enable_all().await.expect("enable");
+    let start: Vec<f64> = rig.axes().iter().map(|a| a.position().unwrap()).collect();
+    let mut seen = vec![(rig.core().next_cycle_index(), 0, 0, Vec::new(), Vec::new())];
+    for k in 0..200 {
+        for (a, x0) in rig.axes().iter_mut().zip(&start) {
+            if a.is_enabled() {
+                a.set_command(Command::Position {
+                    position: x0 + 2e-6 * k as f64,
+                    velocity_ff: 0.0,
+                })
+                .unwrap();
+            }
+        }
+        let r = rig.cycle().await.unwrap();
+        let counts = rig
+            .axis_list()
+            .iter()
+            .map(|a| a.position_counts().unwrap())
+            .collect();
+        // Statusword and current come in the event-driven status TPDO, partly from the
+        // simulator's second burst (its 10 ms event timer fires inside the period).
+        let status = rig
+            .axis_list()
+            .iter()
+            .map(|a| (a.statusword().unwrap(), a.status().current_a.to_bits()))
+            .collect();
+        // Which frames were handled in which cycle: the heart of lock-step determinism.
+        let c = rig.core().counters();
+        seen.push((r.index, c.frames_in, c.frames_out, counts, status));
+        // A host that takes its time, more or less (the simulator's second burst may then
+        // be waiting before the next cycle starts, or not).
+        tokio::time::sleep(Duration::from_micros(100 * (k % 5))).await;
+    }
+    seen
+}
+
+/// Over-currents on the six axes at times spread over the run: each fault appears inside
+/// a simulated period, in the simulator's second burst, and changes what the host sends
+/// (the controlword falls back to disable voltage).
+fn faults() -> Vec<(Duration, usize, AxisFaults)> {
+    let over = AxisFaults {
+        current_offset_a: 6.0,
+        ..Default::default()
+    };
+    // Bring-up and the enable walk take about 20 cycles of simulated time (40 ms).
+    (0..6)
+        .map(|i| (Duration::from_millis(100 + 61 * i as u64), i, over))
+        .collect()
+}
+
+/// Lock-step on two threads, as against a simulator process: the simulator sends its
+/// frames in two bursts with random pauses, the host runs on a multi-threaded runtime in
+/// wall-clock time. The host still sees the same frames in the same cycles, run after run.
+#[test]
+fn lock_step_runs_are_repeatable_across_threads() {
+    let run = |seed| {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            let bus = VirtualBus::new("leader");
+            let sim_rig = leader_sim();
+            let config = leader_config(sim_rig.plant());
+            // The host listens before the drives boot, so it sees every frame in every run.
+            let host = bus.endpoint("host");
+            let sim = spawn_threaded(
+                sim_rig,
+                bus.endpoint("sim"),
+                Duration::from_millis(2),
+                Duration::from_micros(300),
+                seed,
+                faults(),
+            );
+            let seen = lockstep_run(host, config).await;
+            drop(sim);
+            seen
+        })
+    };
+    let a = run(1);
+    assert_eq!(a.len(), 201);
+    let last = &a[200].4;
+    assert!(
+        last.iter().all(|(sw, _)| sw & 0x4F == 0x08),
+        "every axis faulted on the way: {last:?}"
+    );
+    for seed in 2..=4 {
+        assert!(
+            run(seed) == a,
+            "thread schedule {seed} changed what the host saw"
+        );
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_dead_simulator_is_an_error_naming_the_bus() {
+    let bus = VirtualBus::new("follower");
+    let sim_rig = leader_sim();
+    let mut config = leader_config(sim_rig.plant());
+    config.name = "follower".into();
+    let sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
+    let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+        .await
+        .expect("bring-up");
+    rig.cycle().await.unwrap();
+    drop(sim);
+    let t0 = tokio::time::Instant::now();
+    let e = rig.cycle().await.unwrap_err();
+    eprintln!("{e}");
+    assert!(matches!(e, RigError::Stalled { .. }), "{e:?}");
+    assert_eq!(e.kind(), ErrorKind::Timeout);
+    assert!(e.to_string().contains("`follower`"), "{e}");
+    assert_eq!(t0.elapsed(), Duration::from_millis(2000), "the watchdog");
+}
