@@ -1,2 +1,248 @@
-//! placeholder
-fn main() {}
+//! Real-time factor of tether-sim: both rigs (12 drive firmwares, physics at 10 kHz) in
+//! lock-step on one core, with every drive enabled in CSP holding its axis (cascade,
+//! protection, PDOs all running), SYNC every 1 ms.
+//!
+//! `cargo bench -p tether-firmware-sim --bench rtf` prints:
+//! - the sans-I/O figure (rigs stepped directly: the simulator's own cost);
+//! - the same through the lock-step runners on in-process buses, one current-thread
+//!   runtime for both rigs and the host (what `tether demo` does);
+//! - where the time goes: each plant's step alone, and the rest (drive firmware ticks,
+//!   protocol, coupling) by difference.
+//!
+//! Target: ≥ 50× real time. Set `RTF_SECONDS` for a longer run (default 2 s simulated).
+//! Each figure is given against wall time and against this thread's CPU time (Linux
+//! `/proc/thread-self/schedstat`): on a shared, loaded machine the CPU figure is the one
+//! that says what one core can do.
+
+use std::time::Instant as WallInstant;
+
+use tether_canopen::CanMsg;
+use tether_drivers::{CanAnyFrame, CanBus, VirtualBus};
+use tether_firmware_sim::sim::config::{BuiltRig, RigKind, SimRigConfig};
+use tether_firmware_sim::sim::rig::SimRig;
+use tether_firmware_sim::sim::runner::{self, Mode, RunOptions};
+use tether_hal::can::{standard_raw, Frame};
+use tether_hal::time::Duration;
+use tether_models::plant::Plant;
+use tether_models::puma::FollowerPlant;
+use tether_models::stewart::LeaderPlant;
+
+const PERIOD: Duration = Duration::from_millis(1);
+
+/// CPU time this thread has run, ns (0 where the kernel does not say).
+fn cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
+
+/// Wall and CPU stopwatch.
+struct Watch(WallInstant, u64);
+
+impl Watch {
+    fn start() -> Self {
+        Watch(WallInstant::now(), cpu_ns())
+    }
+    /// (wall s, cpu s)
+    fn stop(&self) -> (f64, f64) {
+        (
+            self.0.elapsed().as_secs_f64(),
+            cpu_ns().saturating_sub(self.1) as f64 * 1e-9,
+        )
+    }
+}
+
+fn rigs() -> (SimRig<LeaderPlant>, SimRig<FollowerPlant>) {
+    let BuiltRig::Leader(l) = SimRigConfig::builtin(RigKind::Leader)
+        .and_then(|c| c.build())
+        .expect("leader builds")
+    else {
+        unreachable!()
+    };
+    let BuiltRig::Follower(f) = SimRigConfig::builtin(RigKind::Follower)
+        .and_then(|c| c.build())
+        .expect("follower builds")
+    else {
+        unreachable!()
+    };
+    (l, f)
+}
+
+fn msg(id: u16, data: &[u8]) -> CanMsg {
+    CanMsg::new(id, data).expect("valid frame")
+}
+
+/// Expedited SDO download frames: 0x1006 = 1 ms, then the controlword walk to Operation
+/// enabled, and NMT start for all.
+fn bring_up_frames() -> Vec<CanMsg> {
+    let mut v = Vec::new();
+    for id in 1..=6u16 {
+        let mut d = [0x23, 0x06, 0x10, 0x00, 0, 0, 0, 0];
+        d[4..].copy_from_slice(&1000u32.to_le_bytes());
+        v.push(msg(0x600 + id, &d));
+    }
+    v.push(msg(0x000, &[0x01, 0x00]));
+    for cw in [0x06u16, 0x07, 0x0F] {
+        for id in 1..=6u16 {
+            let [lo, hi] = cw.to_le_bytes();
+            v.push(msg(0x600 + id, &[0x2B, 0x40, 0x60, 0x00, lo, hi, 0, 0]));
+        }
+    }
+    v
+}
+
+fn enable<P: Plant>(rig: &mut SimRig<P>) {
+    rig.boot();
+    for f in bring_up_frames() {
+        rig.handle_frame(&f);
+        while rig.poll_transmit::<CanMsg>().is_some() {}
+    }
+    let t = rig.time() + Duration::from_millis(5);
+    rig.advance_to(t);
+    while rig.poll_transmit::<CanMsg>().is_some() {}
+    assert_eq!(rig.brakes(), 0, "all drives enabled");
+}
+
+fn sync_cycle<P: Plant>(rig: &mut SimRig<P>, sync: &CanMsg) -> usize {
+    rig.handle_frame(sync);
+    let mut n = 0;
+    while rig.poll_transmit::<CanMsg>().is_some() {
+        n += 1;
+    }
+    let t = rig.time() + PERIOD;
+    rig.advance_to(t);
+    while rig.poll_transmit::<CanMsg>().is_some() {
+        n += 1;
+    }
+    n
+}
+
+fn sans_io(seconds: f64) -> (f64, f64) {
+    let (mut l, mut f) = rigs();
+    enable(&mut l);
+    enable(&mut f);
+    let sync = msg(0x080, &[]);
+    let cycles = (seconds / PERIOD.as_secs_f64()).round() as usize;
+    let watch = Watch::start();
+    let mut frames = 0;
+    for _ in 0..cycles {
+        frames += sync_cycle(&mut l, &sync);
+        frames += sync_cycle(&mut f, &sync);
+    }
+    let (wall, cpu) = watch.stop();
+    assert!(frames >= cycles * 24, "TPDOs flowed: {frames}");
+    assert_eq!(l.stats().voltage_clipped_steps, 0);
+    (seconds / wall, seconds / cpu)
+}
+
+/// CPU ns per plant step.
+fn plant_step_ns<P: Plant>(mut plant: P, steps: usize) -> f64 {
+    for i in 0..6 {
+        plant.set_brake(i, false);
+    }
+    let watch = Watch::start();
+    let v = [0.01; 6];
+    for _ in 0..steps {
+        std::hint::black_box(plant.step(std::hint::black_box(&v), 100e-6));
+    }
+    watch.stop().1 * 1e9 / steps as f64
+}
+
+fn through_runners(seconds: f64) -> (f64, f64) {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()
+        .expect("runtime");
+    let (mut l, mut f) = rigs();
+    let (bl, bf) = (VirtualBus::new("leader"), VirtualBus::new("follower"));
+    let (sl, sf) = (bl.endpoint("sim"), bf.endpoint("sim"));
+    let (hl, hf) = (bl.endpoint("host"), bf.endpoint("host"));
+    let cycles = (seconds / PERIOD.as_secs_f64()).round() as usize;
+    rt.block_on(async {
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let mut ol = RunOptions::new(Mode::LockStep);
+        let mut of = RunOptions::new(Mode::LockStep);
+        let stop = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
+            let _ = rx.wait_for(|s| *s).await;
+        };
+        let host = async {
+            for ep in [&hl, &hf] {
+                for m in bring_up_frames() {
+                    ep.send(&to_any(&m)).await.expect("send");
+                }
+            }
+            // Let the enable walk settle in simulated time: a few SYNCs.
+            let sync = to_any(&msg(0x080, &[]));
+            let watch = Watch::start();
+            for _ in 0..cycles {
+                for ep in [&hl, &hf] {
+                    ep.send(&sync).await.expect("send");
+                }
+                for ep in [&hl, &hf] {
+                    let mut tpdos = 0;
+                    while tpdos < 12 {
+                        let rx = ep.recv().await.expect("recv");
+                        let id = standard_raw(rx.frame.id()).unwrap_or(0);
+                        tpdos += usize::from(matches!(id, 0x181..=0x186 | 0x281..=0x286));
+                    }
+                }
+            }
+            let times = watch.stop();
+            let _ = stop_tx.send(true);
+            times
+        };
+        let (rl, rf, (wall, cpu)) = tokio::join!(
+            runner::run(&mut l, &sl, &mut ol, stop(stop_rx.clone())),
+            runner::run(&mut f, &sf, &mut of, stop(stop_rx.clone())),
+            host
+        );
+        rl.expect("leader ran");
+        rf.expect("follower ran");
+        (seconds / wall, seconds / cpu)
+    })
+}
+
+fn to_any(m: &CanMsg) -> CanAnyFrame {
+    CanAnyFrame::new(Frame::id(m), m.data()).expect("classic frame")
+}
+
+fn main() {
+    // `cargo test --benches` runs this with `--bench`-less args: keep it short then.
+    let quick = !std::env::args().any(|a| a == "--bench");
+    let seconds: f64 = std::env::var("RTF_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(if quick { 0.05 } else { 2.0 });
+    let steps = if quick { 1_000 } else { 100_000 };
+
+    let (wall, rtf) = sans_io(seconds);
+    println!(
+        "rtf/sans-io: both rigs (12 drives, 10 kHz physics, 1 kHz SYNC, CSP hold): \
+         {rtf:.1}x real time per CPU second ({wall:.1}x wall)"
+    );
+    let (wall_r, cpu_r) = through_runners(seconds);
+    println!(
+        "rtf/runners: the same through lock-step runners on in-process buses, one thread: \
+         {cpu_r:.1}x per CPU second ({wall_r:.1}x wall)"
+    );
+
+    let (l, f) = rigs();
+    let leader_ns = plant_step_ns(l.plant().clone(), steps);
+    let follower_ns = plant_step_ns(f.plant().clone(), steps);
+    let per_sim_second_ms = |ns: f64| ns * 10_000.0 / 1e6;
+    let total_ms = 1e3 / rtf;
+    let plants_ms = per_sim_second_ms(leader_ns) + per_sim_second_ms(follower_ns);
+    println!(
+        "rtf/breakdown per simulated second: total {total_ms:.1} ms = leader plant {:.1} ms \
+         ({leader_ns:.0} ns/step) + follower plant {:.1} ms ({follower_ns:.0} ns/step) + drives, \
+         protocol and coupling {:.1} ms ({:.0} ns per drive tick)",
+        per_sim_second_ms(leader_ns),
+        per_sim_second_ms(follower_ns),
+        total_ms - plants_ms,
+        (total_ms - plants_ms) * 1e6 / (12.0 * 10_000.0)
+    );
+    if !quick && rtf < 50.0 {
+        println!("rtf: below the 50x target");
+    }
+}
