@@ -6,12 +6,12 @@ Needs vcan0; run through the vcan runner (natively or in its qemu VM):
     tests/vcan/run.sh "$(tests/python/setup-venv.sh)" -m pytest -q tests/python/test_canopen_interop.py
 
 Skips (saying so) when TETHER_VCAN is unset; fails on any error otherwise. The drive side
-is the executable in TETHER_INTEROP_DRIVE (default: the test-only bridge
-target/debug/examples/drive_on_socketcan, built on the host with
-``cargo build -p tether-firmware-sim --example drive_on_socketcan``): the simulated leader
-rig with only node 1 alive, lock-step by SYNC. Python produces the SYNC (``network.sync``)
-and writes the communication cycle period 0x1006 by SDO; each SYNC advances the simulation
-by that period, so the run does not depend on how fast the (emulated) machine is.
+is ``tether-sim`` (TETHER_INTEROP_DRIVE, default target/debug/tether-sim, built on the host
+with ``cargo build -p tether-firmware-sim --bin tether-sim``): the simulated leader rig,
+nodes 2-6 silent, in lock-step. Python produces the SYNC (``network.sync``) and writes the
+communication cycle period 0x1006 by SDO; each SYNC advances the simulation by that period
+(tether-sim has no fallback period here), so the run does not depend on how fast the
+(emulated) machine is.
 
 What it does: boot-up; SDO reads of identity and statusword, abort codes, a segmented
 download; the drive's PDO configuration read by SDO and compared with the EDS defaults;
@@ -28,6 +28,7 @@ import threading
 import time
 from pathlib import Path
 
+import can
 import canopen
 import pytest
 
@@ -40,7 +41,6 @@ CYCLE_US = 1000
 SYNC_PERIOD_S = float(os.environ.get("TETHER_INTEROP_SYNC_S", "0.01"))
 # Python and the sim run ~25x slower in the emulated VM: stretch wall-clock timeouts.
 SLOW = 10 if os.environ.get("TETHER_VCAN_MODE") == "vm" else 1
-COUNTS_PER_RAD = 4096 / (2 * math.pi)  # 0x2005:1 counts per revolution
 
 pytestmark = pytest.mark.skipif(
     os.environ.get("TETHER_VCAN") != "1",
@@ -53,12 +53,13 @@ def drive_command():
     exe = os.environ.get("TETHER_INTEROP_DRIVE")
     if not exe:
         target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-        exe = str(target / "debug" / "examples" / "drive_on_socketcan")
+        exe = str(target / "debug" / "tether-sim")
     if not os.access(exe, os.X_OK):
         pytest.fail(f"no drive executable at {exe}: build it on the host first with "
-                    "`cargo build -p tether-firmware-sim --example drive_on_socketcan` "
+                    "`cargo build -p tether-firmware-sim --bin tether-sim` "
                     "(or set TETHER_INTEROP_DRIVE)")
-    return [exe, "--bus", BUS, "--nodes", str(NODE), "--period-us", str(CYCLE_US)]
+    silent = [a for n in range(1, 7) if n != NODE for a in ("--silent-node", str(n))]
+    return [exe, "--rig", "leader", "--bus", BUS, "--mode", "lock-step", *silent]
 
 
 def log(msg):
@@ -88,14 +89,20 @@ def drive():
         log(f"boot-up after {time.monotonic() - t0:.2f} s")
         yield node, network, proc, booted
     finally:
-        network.sync.stop()
-        node.rpdo.stop()
-        proc.terminate()
         try:
-            proc.wait(5 * SLOW)
+            network.sync.stop()
+        except can.CanOperationError:
+            pass  # already stopped by the test: python canopen's sync.stop is not idempotent
+        node.rpdo.stop()
+        if proc.poll() is None:
+            proc.terminate()  # tether-sim: SIGTERM after a clean run exits 0
+        try:
+            exit_status = proc.wait(5 * SLOW)
         except subprocess.TimeoutExpired:
             proc.kill()
+            exit_status = "hung on SIGTERM"
         network.disconnect()
+        assert exit_status == 0, f"drive process: exit status {exit_status}"
 
 
 def sdo_checks(node):
@@ -206,8 +213,9 @@ def test_python_canopen_runs_the_drive_in_csv(drive):
     log(f"NMT, mode, CiA 402 walk: {time.monotonic() - t:.2f} s")
 
     t = time.monotonic()
+    counts_per_rad = node.sdo[0x2005][1].raw / (2 * math.pi)  # encoder counts/rev
     target_rad_s = 200.0
-    target = round(target_rad_s * COUNTS_PER_RAD)
+    target = round(target_rad_s * counts_per_rad)
     node.rpdo[1]["Target velocity"].raw = target
     tpdo = node.tpdo[1]
     samples = []
@@ -227,9 +235,9 @@ def test_python_canopen_runs_the_drive_in_csv(drive):
     settle = len(samples) - 20
     # Approach without a large overshoot: a step through the speed PI, not a jump.
     peak = max(v for _, v in samples)
-    assert peak < 1.3 * target, f"overshoot: peak {peak / COUNTS_PER_RAD:.0f} rad/s"
+    assert peak < 1.3 * target, f"overshoot: peak {peak / counts_per_rad:.0f} rad/s"
     log("velocity actual per SYNC, rad/s: "
-        + " ".join(f"{v / COUNTS_PER_RAD:.0f}" for _, v in samples[:12]))
+        + " ".join(f"{v / counts_per_rad:.0f}" for _, v in samples[:12]))
     log(f"CSV step to {target_rad_s} rad/s settled within 2 % after ~{settle} SYNCs "
         f"(ms simulated); statusword 0x{samples[-1][0]:04X}; "
         f"{len(samples)} TPDOs in {time.monotonic() - t:.2f} s")
@@ -238,7 +246,9 @@ def test_python_canopen_runs_the_drive_in_csv(drive):
     node.state = "SWITCH ON DISABLED"
     assert node.sdo["Statusword"].raw & 0x4F == 0x40
 
-    # NMT reset communication: boot-up again, and 0x1000-0x1FFF back to the EDS defaults.
+    # NMT reset communication: boot-up again, and 0x1000-0x1FFF back to the EDS defaults
+    # (0x1006 = 0: no more SYNCs, lock-step would have no period).
+    network.sync.stop()
     node.rpdo[1].stop()
     booted.clear()
     node.nmt.state = "RESET COMMUNICATION"

@@ -3,7 +3,7 @@
 # the host, then run them all in one vcan session (native, or one VM boot) through
 # run.sh. Nothing is compiled inside the VM.
 #
-#   tests/vcan/suite.sh            # every vcan test binary
+#   tests/vcan/suite.sh            # every vcan test binary, then the python interop test
 #
 # Test binaries are the integration tests of tether-tests whose names start with one of
 # the prefixes below; each skips itself (saying so) unless TETHER_VCAN=1, which run.sh sets.
@@ -35,6 +35,27 @@ if [ "${#bins[@]}" -eq 0 ]; then
   exit 1
 fi
 
+# Rung 5 in the same session: python canopen as the master of tether-sim's drive firmware
+# over vcan0 (tests/python/test_canopen_interop.py). tether-sim and the venv are prepared
+# on the host; TETHER_* variables reach the VM.
+echo "vcan suite: building tether-sim and the python venv on the host" >&2
+TETHER_INTEROP_DRIVE=$(
+  cargo build -p tether-firmware-sim --bin tether-sim --message-format=json |
+    python3 -c '
+import json, sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "tether-sim":
+        print(m["executable"])
+'
+)
+if [ ! -x "$TETHER_INTEROP_DRIVE" ]; then
+  echo "vcan suite: building tether-sim gave no executable" >&2
+  exit 1
+fi
+TETHER_INTEROP_PYTHON=$("$root/tests/python/setup-venv.sh")
+export TETHER_INTEROP_DRIVE TETHER_INTEROP_PYTHON
+
 inside=$(mktemp "${TMPDIR:-/tmp}/tether-vcan-inside.XXXXXX.sh")
 trap 'rm -f "$inside"' EXIT
 cat > "$inside" <<'INSIDE'
@@ -45,6 +66,8 @@ for bin in "$@"; do
   echo "=== vcan: $(basename "$bin") (mode ${TETHER_VCAN_MODE:-?})"
   "$bin" --test-threads=1 || status=1
 done
+echo "=== vcan: python canopen interop (mode ${TETHER_VCAN_MODE:-?})"
+"$TETHER_INTEROP_PYTHON" -m pytest -q tests/python/test_canopen_interop.py || status=1
 exit $status
 INSIDE
 chmod +x "$inside"
