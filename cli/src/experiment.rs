@@ -54,7 +54,9 @@ pub struct ExperimentReport {
     pub record_telemetry: RecordStats,
     /// One entry per λ policy.
     pub runs: Vec<TrackResult>,
-    /// Host timing of each rig's cycles.
+    /// Host timing of each rig's cycles: wall-clock figures, so they go to `timing.json`,
+    /// not into the deterministic `metrics.json`.
+    #[serde(skip)]
     pub timing: Vec<(String, TimingStats)>,
 }
 

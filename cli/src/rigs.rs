@@ -387,6 +387,8 @@ pub async fn demo(
     };
     let metrics_path = out.join("metrics.json");
     experiment::write_metrics(&metrics_path, &metrics).map_err(Failure::Run)?;
+    experiment::write_metrics(&out.join("timing.json"), &metrics.experiment.timing)
+        .map_err(Failure::Run)?;
     print_summary(&metrics.experiment, &metrics.simulators, &out);
     Ok(())
 }
@@ -459,6 +461,7 @@ pub async fn run(
     }
     let (report, _, _) = result.map_err(Failure::Run)?;
     experiment::write_metrics(&out.join("metrics.json"), &report).map_err(Failure::Run)?;
+    experiment::write_metrics(&out.join("timing.json"), &report.timing).map_err(Failure::Run)?;
     print_summary(&report, &[], &out);
     Ok(())
 }

@@ -18,9 +18,22 @@ fn demo(out: &Path) -> serde_json::Value {
 }
 
 #[test]
-fn demo_tracks_within_five_percent() {
+fn demo_tracks_within_five_percent_and_is_deterministic() {
     let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
     let ma = demo(a.path());
+    let mb = demo(b.path());
+    assert_eq!(ma, mb, "two lock-step runs must give the same metrics.json");
+    // The telemetry is identical too: the physics is bit-for-bit repeatable.
+    let t = "telemetry-phase2-2-adaptive.csv";
+    assert_eq!(
+        std::fs::read(a.path().join(t)).unwrap(),
+        std::fs::read(b.path().join(t)).unwrap()
+    );
+    assert!(
+        a.path().join("timing.json").exists(),
+        "wall-clock timing is reported apart"
+    );
     let runs = ma["experiment"]["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 2, "fixed and adaptive λ");
     for r in runs {
