@@ -175,8 +175,9 @@ pub struct CycleOptions {
     /// Lock-step: once some feedback of a cycle arrived, how long a quiet bus means the
     /// rest is not coming, µs of wall clock.
     pub lockstep_settle_us: u32,
-    /// Real time: sleep to this long before each deadline, then busy-wait the rest, µs
-    /// (tokio timers have 1 ms resolution). 0: sleep only. Never under paused tokio time.
+    /// Real time: sleep to this long before each deadline, then busy-wait the rest, µs.
+    /// tokio's timers fire up to 1 ms late, so 0 (sleep only) puts SYNC about 1 ms late
+    /// every cycle; the default spins about half a millisecond per cycle on average.
     pub realtime_spin_us: u32,
 }
 
@@ -189,7 +190,7 @@ impl Default for CycleOptions {
             feedback_window_percent: 75,
             stale_after_cycles: 10,
             lockstep_settle_us: 20_000,
-            realtime_spin_us: 0,
+            realtime_spin_us: 1100,
         }
     }
 }

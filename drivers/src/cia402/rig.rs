@@ -231,8 +231,11 @@ impl<B: CanBus> Cia402Rig<B> {
         let last_in = match (self.core.config().pacing, deadline) {
             (Pacing::LockStep { watchdog_ms }, _) => self.wait_lockstep(now, watchdog_ms).await?,
             (Pacing::RealTime, Some(d)) => {
+                // The window opens when the SYNC went out, not at its deadline: a late SYNC
+                // still gets the whole window for its answers.
                 let pct = u32::from(self.core.config().cycle.feedback_window_percent);
-                self.wait_realtime(d + period * pct / 100).await?
+                self.wait_realtime(d.max(sync_out) + period * pct / 100)
+                    .await?
             }
             (Pacing::RealTime, None) => None,
         };
@@ -277,11 +280,18 @@ impl<B: CanBus> Cia402Rig<B> {
             tokio::time::sleep_until(deadline).await;
             return deadline;
         }
-        // tokio timers have 1 ms resolution: sleep to just before, then spin the rest.
+        // tokio timers fire on a 1 ms wheel, up to a tick late: sleep to `spin` before the
+        // deadline, then busy-wait the rest.
         if deadline > now + spin {
             tokio::time::sleep_until(deadline - spin).await;
         }
+        let (wall0, tokio0) = (std::time::Instant::now(), TokioInstant::now());
         while TokioInstant::now() < deadline {
+            if TokioInstant::now() == tokio0 && wall0.elapsed() > Duration::from_micros(50) {
+                // tokio's clock is paused (a test): only sleeping moves it.
+                tokio::time::sleep_until(deadline).await;
+                break;
+            }
             std::hint::spin_loop();
         }
         deadline
