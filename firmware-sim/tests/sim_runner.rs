@@ -319,3 +319,49 @@ fn real_time_follows_tokio_time_and_reports_lag() {
     assert!(stats.lag.samples >= 600, "{:?}", stats.lag);
     assert!(stats.lag.max < Duration::from_millis(1), "{:?}", stats.lag);
 }
+
+#[test]
+fn the_follower_runs_in_process_too() {
+    let BuiltRig::Follower(rig) = SimRigConfig::builtin(RigKind::Follower)
+        .unwrap()
+        .build()
+        .unwrap()
+    else {
+        unreachable!()
+    };
+    let bus = VirtualBus::new("follower");
+    let sim_ep = bus.endpoint("sim");
+    let host_ep = bus.endpoint("host");
+    let mut opts = RunOptions::new(Mode::LockStep);
+    opts.fallback_period = Some(Duration::from_millis(2));
+    let sim = inprocess::spawn(rig, sim_ep, opts).unwrap();
+    let sync = CanAnyFrame::new(tether_hal::can::StandardId::new(0x080).unwrap(), &[]).unwrap();
+    rt().block_on(async {
+        for _ in 0..25 {
+            host_ep.send(&sync).await.unwrap();
+        }
+        // Heartbeats are every 100 ms: none yet at 50 ms. Use an SDO round trip as the
+        // barrier instead (frames are handled in order).
+        let upload = CanAnyFrame::new(
+            tether_hal::can::StandardId::new(0x601).unwrap(),
+            &[0x40, 0x00, 0x10, 0x00, 0, 0, 0, 0],
+        )
+        .unwrap();
+        host_ep.send(&upload).await.unwrap();
+        loop {
+            let rx = tokio::time::timeout(StdDuration::from_secs(10), host_ep.recv())
+                .await
+                .expect("an SDO answer")
+                .unwrap();
+            if raw_id(&rx.frame) == 0x581 {
+                break;
+            }
+        }
+    });
+    let (rig, report) = sim.stop_with_rig().unwrap();
+    assert_eq!(report.sim_time, Instant::from_micros(50_000));
+    assert_eq!(report.runner.syncs, 25);
+    assert_eq!(rig.brakes(), 0x3F, "disabled drives keep the arm braked");
+    let rest = tether_models::puma::FollowerRig::standard().rest_pose_rad();
+    assert_eq!(*rig.plant().joint_angles(), rest, "held exactly");
+}

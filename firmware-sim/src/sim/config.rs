@@ -591,6 +591,47 @@ mod tests {
         assert!("3@-1".parse::<TimedNode>().is_err());
     }
 
+    fn parse_err(text: &str) -> String {
+        SimRigConfig::parse(text, Path::new("/nonexistent/x-sim.toml"))
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn rule_violations_name_the_file_and_the_key() {
+        let e = parse_err(&LEADER_SIM_TOML.replace(
+            "counts_per_revolution = 4096",
+            "counts_per_revolution = 1024",
+        ));
+        assert!(e.starts_with("/nonexistent/x-sim.toml: "), "{e}");
+        assert!(
+            e.contains("key `drive.cascade.counts_per_revolution`"),
+            "{e}"
+        );
+        let e = parse_err(&LEADER_SIM_TOML.replace(
+            "node_ids = [1, 2, 3, 4, 5, 6]",
+            "node_ids = [1, 2, 3, 4, 5, 5]",
+        ));
+        assert!(e.contains("key `node_ids[5]`"), "{e}");
+        let e = parse_err(
+            &LEADER_SIM_TOML.replace("over_current_trip_a = 5.0", "over_current_trip_a = 12.0"),
+        );
+        assert!(
+            e.contains("key `drive.protection.over_current_trip_a`"),
+            "{e}"
+        );
+        // Five [[drives]] tables instead of six.
+        let cut = FOLLOWER_SIM_TOML.rfind("[[drives]]").unwrap();
+        let e = parse_err(&FOLLOWER_SIM_TOML[..cut]);
+        assert!(e.contains("key `drives`") && e.contains("found 5"), "{e}");
+        // The plant file is read relative to the sim file: here it is missing.
+        let e = parse_err(LEADER_SIM_TOML);
+        assert!(
+            e.contains("key `plant`") && e.contains("/nonexistent/leader.toml"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn faults_on_unknown_nodes_name_the_key() {
         let mut c = SimRigConfig::builtin(RigKind::Leader).unwrap();
