@@ -425,3 +425,24 @@ fn velocity_and_effort_commands_are_bounded() {
         Err(AxisError::Effort { .. })
     ));
 }
+
+#[test]
+fn a_rig_and_its_cycle_future_are_send() {
+    // So the composition root may run each rig bus on a task of its own.
+    fn assert_send<T: Send>(_: &T) {}
+    let bus = crate::VirtualBus::new("b");
+    let core = RigCore::new(config(6, Mode::Position, PdoLayout::Packed)).unwrap();
+    let mut rig = Cia402Rig::new(
+        bus.endpoint("host"),
+        core,
+        std::sync::Arc::new(crate::ManualClock::default()),
+    );
+    assert_send(&rig);
+    {
+        use tether_hal::cycle::ControlCycle;
+        let fut = rig.cycle();
+        assert_send(&fut);
+    }
+    let fut = rig.enable_all();
+    assert_send(&fut);
+}
