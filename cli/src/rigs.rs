@@ -185,7 +185,7 @@ type SimTask<P> = tokio::task::JoinHandle<(SimRig<P>, RunnerStats, Result<(), ru
 
 fn spawn_sim<P: Plant + Send + 'static>(
     mut rig: SimRig<P>,
-    endpoint: VirtualEndpoint,
+    endpoint: Arc<VirtualEndpoint>,
     clock: ManualClock,
     stop: tokio::sync::watch::Receiver<bool>,
 ) -> SimTask<P> {
@@ -301,8 +301,12 @@ pub async fn demo(
     let (lbus, lclock, lshared) = make("leader");
     let (fbus, fclock, fshared) = make("follower");
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let lsim = spawn_sim(leader_rig, lbus.endpoint("sim"), lclock, stop_rx.clone());
-    let fsim = spawn_sim(follower_rig, fbus.endpoint("sim"), fclock, stop_rx.clone());
+    let (lsim_ep, fsim_ep) = (
+        Arc::new(lbus.endpoint("sim")),
+        Arc::new(fbus.endpoint("sim")),
+    );
+    let lsim = spawn_sim(leader_rig, lsim_ep.clone(), lclock, stop_rx.clone());
+    let fsim = spawn_sim(follower_rig, fsim_ep.clone(), fclock, stop_rx.clone());
     let llog = spawn_logger(
         lbus.endpoint("log"),
         "vcan0",
@@ -340,6 +344,15 @@ pub async fn demo(
     }
     .await;
 
+    // Let the simulators take every frame the host sent before they stop (a lock-step
+    // simulator finishes the frame it took before it looks at the stop signal), so the
+    // traffic, and with it metrics.json, ends the same way every run.
+    for _ in 0..2000 {
+        if lsim_ep.queued() == 0 && fsim_ep.queued() == 0 {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(1)).await;
+    }
     let _ = stop_tx.send(true);
     let (lr, lstats, lres) = lsim
         .await
