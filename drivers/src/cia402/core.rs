@@ -105,8 +105,8 @@ fn timing(config: &RigBusConfig) -> LayoutTiming {
 }
 
 impl RigCore {
-    /// A core for `config` (validated here), axes scaled with a placeholder rating until
-    /// [`Self::set_rating`].
+    /// A core for `config` (validated here). Its axes use a placeholder rating (1 A,
+    /// 1 N·m) for current and effort until bring-up reads the drives' 0x6075/0x6076.
     pub fn new(config: RigBusConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let nodes = config.node_ids();
