@@ -7,5 +7,5 @@
 pub mod busload;
 pub mod report;
 pub mod run;
-pub mod teleop;
 pub mod telemetry;
+pub mod teleop;

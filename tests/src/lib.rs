@@ -2,7 +2,6 @@
 
 pub mod sim;
 
-
 pub mod vcan {
     //! Tests that need vcan0/vcan1 run only under `tests/vcan/run.sh`, which brings the
     //! interfaces up (natively or in a VM) and sets `TETHER_VCAN=1`. Elsewhere they say

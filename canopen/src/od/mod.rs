@@ -156,6 +156,7 @@ pub struct ObjectDictionary<const N: usize, const B: usize> {
     node: NodeId,
     /// Scalar bits, or the current length of a string/domain.
     raw: [u32; N],
+    keys: [u32; N],
     /// Arena offset of a string/domain.
     offset: [u16; N],
     arena: [u8; B],
@@ -216,9 +217,14 @@ impl<const N: usize, const B: usize> ObjectDictionary<N, B> {
                 capacity: B,
             });
         }
+        let mut keys = [u32::MAX; N];
+        for (i, d) in desc.iter().enumerate() {
+            keys[i] = d.key();
+        }
         let mut od = ObjectDictionary {
             desc,
             node,
+            keys,
             raw: [0; N],
             offset,
             arena: [0; B],
@@ -270,8 +276,8 @@ impl<const N: usize, const B: usize> ObjectDictionary<N, B> {
     /// Position of (index, sub) in the table, or the abort an SDO gets for it.
     fn slot(&self, index: u16, sub: u8) -> Result<usize, AbortCode> {
         let key = (u32::from(index) << 8) | u32::from(sub);
-        self.desc
-            .binary_search_by(|d| d.key().cmp(&key))
+        self.keys[..self.desc.len()]
+            .binary_search(&key)
             .map_err(|at| {
                 let index_exists = [at.wrapping_sub(1), at]
                     .iter()

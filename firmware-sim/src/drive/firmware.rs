@@ -94,7 +94,15 @@ pub struct DriveFirmware<B: Board> {
     // says, so that stale enable commands from a zombie host cannot re-enable the drive.
     host_lost: bool,
     fault: Option<Fault>,
+    // Actual values reach the dictionary every ACTUALS_EVERY ticks, and always right
+    // before the bus can read them (a SYNC samples TPDOs, an SDO request may upload them):
+    // a tick then costs a fraction of the dictionary writes.
+    last_measurement: Measurement,
+    ticks: u32,
 }
+
+/// Ticks between refreshes of the actual values in the dictionary when no frame asks.
+const ACTUALS_EVERY: u32 = 10;
 
 impl<B: Board> DriveFirmware<B> {
     /// A drive with node id `node` and its parameters, over `board`, not yet booted.
@@ -117,6 +125,8 @@ impl<B: Board> DriveFirmware<B> {
             segment: None,
             host_lost: false,
             fault: None,
+            last_measurement: Measurement::default(),
+            ticks: 0,
         };
         fw.store_parameters()?;
         Ok(fw)
@@ -178,6 +188,13 @@ impl<B: Board> DriveFirmware<B> {
 
     /// Feed a received frame.
     pub fn handle_frame<F: Frame>(&mut self, now: Instant, frame: &F) {
+        if let Some(id) = tether_hal::can::standard_raw(frame.id()) {
+            let sdo_request = 0x600 + u16::from(self.node.node_id().raw());
+            if id == 0x080 || id == sdo_request {
+                let m = self.last_measurement;
+                self.write_actuals(&m);
+            }
+        }
         self.node.handle_frame(now, frame);
         self.process_events(now);
         self.publish_status(now);
@@ -235,7 +252,11 @@ impl<B: Board> DriveFirmware<B> {
         };
         let out = self.actuate(stage, &setpoint, current_a, supply_v);
         self.drive.flags.internal_limit = out != 0;
-        self.write_actuals(&m);
+        self.last_measurement = m;
+        self.ticks = self.ticks.wrapping_add(1);
+        if self.ticks.is_multiple_of(ACTUALS_EVERY) {
+            self.write_actuals(&m);
+        }
         self.publish_status(now);
     }
 
@@ -394,6 +415,12 @@ impl<B: Board> DriveFirmware<B> {
                     // stale target.
                     self.host_lost_quick_stop();
                 }
+                Event::ResetCommunication => {
+                    // 0x1000–0x1FFF went back to the table: restore the stored heartbeat.
+                    let hb = self.params.heartbeat_ms;
+                    let _ = self.od().write_u16(0x1017, 0, hb);
+                    self.node.reload(now);
+                }
                 Event::ResetNode => {
                     // Restore the stored parameters, then start the drive afresh.
                     let _ = self.store_parameters();
@@ -532,7 +559,9 @@ impl<B: Board> DriveFirmware<B> {
                                 (f64::from(target) + f64::from(offset * since), 0.0)
                             }
                         };
-                        let p = (p.round() as i64).clamp(i64::from(lo), i64::from(hi));
+                        // Round half away from zero without libm (`f64::round` is not in core).
+                        let p = (if p >= 0.0 { p + 0.5 } else { p - 0.5 }) as i64;
+                        let p = p.clamp(i64::from(lo), i64::from(hi));
                         let v = (slope + offset) / counts_per_rad;
                         (
                             Stage::Position,
@@ -647,11 +676,14 @@ impl<B: Board> DriveFirmware<B> {
     fn publish_status(&mut self, now: Instant) {
         self.drive.flags.voltage_enabled = self.fault != Some(Fault::Supply);
         self.drive.flags.oms13 = self.monitor.following_error_active();
+        // Bit 12 in the cyclic synchronous modes: the drive follows the command value.
+        self.drive.flags.oms12 =
+            self.drive.state() == State402::OperationEnabled && !self.drive.halt();
         let sw = self.drive.statusword();
-        let _ = self.od().write_u16(0x6041, 0, sw);
-        let mode = self.drive.mode() as i8;
-        let _ = self.od().write_i8(0x6061, 0, mode);
         if sw != self.last_statusword {
+            let mode = self.drive.mode() as i8;
+            let _ = self.od().write_u16(0x6041, 0, sw);
+            let _ = self.od().write_i8(0x6061, 0, mode);
             self.last_statusword = sw;
             for n in PdoNum::ALL {
                 self.node.trigger_tpdo(now, n);
