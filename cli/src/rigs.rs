@@ -201,6 +201,27 @@ fn spawn_sim<P: Plant + Send + 'static>(
     })
 }
 
+fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
+    use tether_hal::can::Frame as _;
+    let f = &rx.frame;
+    let id = match f.id() {
+        tether_hal::can::Id::Standard(s) => u32::from(s.as_raw()),
+        tether_hal::can::Id::Extended(e) => e.as_raw(),
+    };
+    let fd = matches!(f, tether_drivers::CanAnyFrame::Fd(_)).then_some(0);
+    rec.record(candump_line(
+        rx.timestamp.as_secs_f64(),
+        iface,
+        id,
+        f.is_extended(),
+        f.data(),
+        fd,
+    ));
+}
+
+/// A task that writes every frame of `endpoint` to `path` in candump format until `stop`
+/// is set and the queue is empty. It polls instead of awaiting `recv`, so that stopping
+/// never cancels a receive: the stop is only given after every sender finished.
 fn spawn_logger(
     endpoint: VirtualEndpoint,
     iface: &'static str,
@@ -209,42 +230,14 @@ fn spawn_logger(
 ) -> anyhow::Result<tokio::task::JoinHandle<Result<RecordStats, String>>> {
     let mut rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
     Ok(tokio::spawn(async move {
-        let mut stop = stop;
         loop {
-            tokio::select! {
-                r = endpoint.recv() => match r {
-                    Ok(rx) => {
-                        use tether_hal::can::Frame as _;
-                        let f = &rx.frame;
-                        let id = match f.id() {
-                            tether_hal::can::Id::Standard(s) => u32::from(s.as_raw()),
-                            tether_hal::can::Id::Extended(e) => e.as_raw(),
-                        };
-                        let fd = matches!(f, tether_drivers::CanAnyFrame::Fd(_)).then_some(0);
-                        rec.record(candump_line(rx.timestamp.as_secs_f64(), iface, id, f.is_extended(), f.data(), fd));
-                    }
-                    Err(e) if e.is_transient() => continue,
-                    Err(e) => return Err(e.to_string()),
-                },
-                _ = stop.wait_for(|s| *s) => break,
+            match endpoint.try_recv() {
+                Ok(Some(rx)) => log_frame(&mut rec, iface, &rx),
+                Ok(None) if *stop.borrow() => break,
+                Ok(None) => tokio::time::sleep(std::time::Duration::from_micros(200)).await,
+                Err(e) if e.is_transient() => continue,
+                Err(e) => return Err(e.to_string()),
             }
-        }
-        // Drain what is still queued.
-        while let Ok(Some(rx)) = endpoint.try_recv() {
-            use tether_hal::can::Frame as _;
-            let f = &rx.frame;
-            let id = match f.id() {
-                tether_hal::can::Id::Standard(s) => u32::from(s.as_raw()),
-                tether_hal::can::Id::Extended(e) => e.as_raw(),
-            };
-            rec.record(candump_line(
-                rx.timestamp.as_secs_f64(),
-                iface,
-                id,
-                f.is_extended(),
-                f.data(),
-                None,
-            ));
         }
         rec.finish().map_err(|e| e.to_string())
     }))
@@ -300,32 +293,36 @@ pub async fn demo(
     };
     let (lbus, lclock, lshared) = make("leader");
     let (fbus, fclock, fshared) = make("follower");
+    // Every endpoint exists before a simulator starts, so nobody misses the boot-ups; the
+    // simulators stop first and the loggers after them, so the logs hold every frame.
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let (log_stop_tx, log_stop_rx) = tokio::sync::watch::channel(false);
     let (lsim_ep, fsim_ep) = (
         Arc::new(lbus.endpoint("sim")),
         Arc::new(fbus.endpoint("sim")),
     );
-    let lsim = spawn_sim(leader_rig, lsim_ep.clone(), lclock, stop_rx.clone());
-    let fsim = spawn_sim(follower_rig, fsim_ep.clone(), fclock, stop_rx.clone());
+    let (lhost_ep, fhost_ep) = (lbus.endpoint("host"), fbus.endpoint("host"));
     let llog = spawn_logger(
         lbus.endpoint("log"),
         "vcan0",
         &out.join("bus-leader.log"),
-        stop_rx.clone(),
+        log_stop_rx.clone(),
     )
     .map_err(Failure::Run)?;
     let flog = spawn_logger(
         fbus.endpoint("log"),
         "vcan1",
         &out.join("bus-follower.log"),
-        stop_rx.clone(),
+        log_stop_rx,
     )
     .map_err(Failure::Run)?;
+    let lsim = spawn_sim(leader_rig, lsim_ep.clone(), lclock, stop_rx.clone());
+    let fsim = spawn_sim(follower_rig, fsim_ep.clone(), fclock, stop_rx.clone());
 
     let result = async {
         let (l, f) = tokio::join!(
-            bring_up(lbus.endpoint("host"), leader_cfg, lshared),
-            bring_up(fbus.endpoint("host"), follower_cfg, fshared)
+            bring_up(lhost_ep, leader_cfg, lshared),
+            bring_up(fhost_ep, follower_cfg, fshared)
         );
         let mut leader = l.context("leader bring-up")?;
         let mut follower = f.context("follower bring-up")?;
@@ -360,6 +357,7 @@ pub async fn demo(
     let (fr, fstats, fres) = fsim
         .await
         .map_err(|e| Failure::Run(anyhow!("follower simulator task: {e}")))?;
+    let _ = log_stop_tx.send(true);
     let llog = llog
         .await
         .map_err(|e| Failure::Run(anyhow!("{e}")))?
