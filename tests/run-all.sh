@@ -14,6 +14,9 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "tiers 1-3: unit and in-process integration tests"
 cargo test --workspace
 
+step "tier 5, host side: python canopen reads the generated EDS"
+"$(tests/python/setup-venv.sh)" -m pytest -q tests/python/test_eds.py
+
 step "tier 4: SocketCAN on vcan0/vcan1 (natively, or in a qemu VM when the kernel has no CAN)"
 tests/vcan/selftest.sh
 tests/vcan/suite.sh

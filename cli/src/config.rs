@@ -245,5 +245,10 @@ pub fn rig_bus_from_plant<P: Plant>(
         .collect();
     let mut c = RigBusConfig::new(name, axes, mode, period_us);
     c.pacing = pacing;
+    // Lock-step: wait for every drive's feedback, however slow the simulator is (a VM under
+    // software emulation needs tens of ms per cycle); a quiet bus of 20 ms would cut the
+    // cycle short and make the run depend on the machine's speed. A dead drive still ends
+    // the cycle after 1 s, and the watchdog catches a dead simulator.
+    c.cycle.lockstep_settle_us = 1_000_000;
     c
 }

@@ -12,11 +12,11 @@ here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
 cd "$root"
 
-prefixes=(transport_socketcan)
+prefixes=(transport_socketcan sim_vcan)
 
 echo "vcan suite: building test binaries on the host" >&2
 mapfile -t bins < <(
-  cargo test -p tether-tests --tests --no-run --message-format=json 2>/dev/null |
+  cargo test -p tether-tests -p tether-firmware-sim --tests --no-run --message-format=json 2>/dev/null |
     python3 -c '
 import json, sys
 prefixes = sys.argv[1:]
@@ -56,8 +56,19 @@ fi
 TETHER_INTEROP_PYTHON=$("$root/tests/python/setup-venv.sh")
 export TETHER_INTEROP_DRIVE TETHER_INTEROP_PYTHON
 
+# Rung 4 across processes: tether-sim and tether run over vcan must reproduce the in-process
+# demo's figures. Release builds: the VM emulates floating point ~25x slower.
+echo "vcan suite: release build of tether and tether-sim, in-process demo for reference" >&2
+cargo build --release -p tether-cli -p tether-firmware-sim --bins >&2
+TETHER_BIN_DIR="$root/${CARGO_TARGET_DIR:-target}/release"
+case "${CARGO_TARGET_DIR:-}" in /*) TETHER_BIN_DIR="$CARGO_TARGET_DIR/release" ;; esac
+reference=$(mktemp -d "${TMPDIR:-/tmp}/tether-demo-reference.XXXXXX")
+"$TETHER_BIN_DIR/tether" demo --quiet --out "$reference" >&2
+TETHER_INPROCESS_METRICS="$reference/metrics.json"
+export TETHER_BIN_DIR TETHER_INPROCESS_METRICS
+
 inside=$(mktemp "${TMPDIR:-/tmp}/tether-vcan-inside.XXXXXX.sh")
-trap 'rm -f "$inside"' EXIT
+trap 'rm -f "$inside"; rm -rf "$reference"' EXIT
 cat > "$inside" <<'INSIDE'
 #!/usr/bin/env bash
 # Runs inside the vcan session: every binary, all of them even if one fails.
@@ -68,6 +79,8 @@ for bin in "$@"; do
 done
 echo "=== vcan: python canopen interop (mode ${TETHER_VCAN_MODE:-?})"
 "$TETHER_INTEROP_PYTHON" -m pytest -q tests/python/test_canopen_interop.py || status=1
+echo "=== vcan: tether-sim + tether run across processes vs the in-process demo (mode ${TETHER_VCAN_MODE:-?})"
+"$TETHER_INTEROP_PYTHON" -m pytest -q tests/python/test_cross_process.py || status=1
 exit $status
 INSIDE
 chmod +x "$inside"
