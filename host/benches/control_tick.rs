@@ -2,6 +2,8 @@
 //! Jp, PUMA FK, Jacobian and DLS, S and K, twelve set points — plus the phase-1 step, with
 //! a baseline of the PUMA Jacobian + DLS alone measured in the same run.
 
+#![allow(missing_docs)] // criterion_group! generates undocumented functions
+
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector6;
 use tether_host::teleop::{build_model, Feedback, Teleop, TeleopSettings};
