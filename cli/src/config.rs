@@ -11,36 +11,9 @@ use tether_host::run::LoopPlacement;
 use tether_host::teleop::{DampingSettings, TeleopSettings};
 use tether_models::plant::Plant;
 
-/// A configuration that could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The file could not be read.
-    #[error("{path}: cannot read: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// Not valid TOML, or not the expected shape.
-    #[error("{path}: {message}")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// The parser's account (line, column, key, what was expected).
-        message: String,
-    },
-    /// A value breaks a rule.
-    #[error("{path}: key `{key}`: {expected}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// Dotted key.
-        key: String,
-        /// What was expected.
-        expected: String,
-    },
-}
+/// A configuration that could not be used: the rig files' error type, so every file
+/// names its problems the same way (file, key, what was expected).
+pub use tether_models::config::ConfigError;
 
 /// How a rig's bus is reached.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
