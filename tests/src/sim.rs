@@ -12,8 +12,7 @@ use std::time::Duration;
 use tether_canopen::CanMsg;
 use tether_drivers::cia402::{AxisConfig, Pacing, RigBusConfig, SoftLimits};
 use tether_drivers::{CanAnyFrame, CanBus, VirtualEndpoint};
-use tether_firmware_sim::control::{CascadeConfig, LagParams, PidGains};
-use tether_firmware_sim::drive::{DriveParams, MotorRating, Protection};
+use tether_firmware_sim::drive::DriveParams;
 use tether_firmware_sim::sim::rig::{AxisFaults, RigSettings, SimRig};
 use tether_hal::axis::{AxisKind, Mode};
 use tether_models::plant::Plant;
@@ -22,58 +21,23 @@ use tether_models::stewart::{LeaderPlant, LeaderRig};
 /// Encoder counts per motor revolution of the simulated drives.
 pub const COUNTS_PER_REV: u32 = 4096;
 
-/// Stewart leg drive tuning (as `firmware-sim/tests/support` has it).
+/// Stewart leg drive tuning, from `rigs/leader-sim.toml`.
 pub fn leader_params() -> DriveParams {
-    let pid = |kp, ki, limit| PidGains {
-        kp,
-        ki,
-        kd: 0.0,
-        derivative_filter_s: 0.0,
-        output_limit: limit,
-    };
-    DriveParams {
-        cascade: CascadeConfig {
-            current: pid(1.4, 22_000.0, 24.0),
-            speed: pid(0.03, 4.0, 3.4),
-            position: pid(100.0, 0.0, 1800.0),
-            lag: Some(LagParams {
-                t1_s: 0.02,
-                t2_s: 0.04,
-            }),
-            current_period_s: 100e-6,
-            speed_divider: 2,
-            position_divider: 5,
-            counts_per_revolution: COUNTS_PER_REV,
-            speed_filter_s: 0.3e-3,
-            back_emf_feedforward_v_s_per_rad: 0.011746,
-        },
-        motor: MotorRating {
-            rated_current_a: 3.4,
-            torque_constant_n_m_per_a: 0.0117,
-        },
-        protection: Protection {
-            over_current_trip_a: 5.0,
-            supply_min_v: 18.0,
-            supply_max_v: 30.0,
-            following_error_window_rad: 50.0,
-            following_error_timeout_ms: 50,
-            quick_stop_deceleration_rad_s2: 20_000.0,
-        },
-        heartbeat_ms: 100,
-    }
+    // The committed rig description is the one source of this tuning.
+    leader_description()
+        .file
+        .axis_params()
+        .expect("rigs/leader-sim.toml has one [drive] table")[0]
 }
 
-/// Rig settings: nodes 1–6, 100 µs physics, 24 V.
+/// Rig settings of the committed leader description: nodes 1–6, 100 µs physics, 24 V.
 pub fn settings() -> RigSettings {
-    RigSettings {
-        node_ids: [1, 2, 3, 4, 5, 6],
-        physics_step_s: 100e-6,
-        supply_v: 24.0,
-        counts_per_revolution: COUNTS_PER_REV,
-        pwm_steps: 4000,
-        current_sense_full_scale_a: 10.0,
-        current_noise_a: 0.0,
-    }
+    leader_description().file.settings()
+}
+
+fn leader_description() -> tether_firmware_sim::sim::config::SimRigConfig {
+    use tether_firmware_sim::sim::config::{RigKind, SimRigConfig};
+    SimRigConfig::builtin(RigKind::Leader).expect("rigs/leader-sim.toml is valid")
 }
 
 /// The leader rig in its neutral pose, not yet booted.
