@@ -118,7 +118,27 @@ fn sync_cycle<P: Plant>(rig: &mut SimRig<P>, sync: &CanMsg) -> usize {
     n
 }
 
-fn sans_io(seconds: f64) -> (f64, f64) {
+/// FNV-1a over the bits of every axis' motor angle, speed and current of both plants: the
+/// same figure before and after an optimisation says it changed no arithmetic.
+fn fingerprint<A: Plant, B: Plant>(l: &A, f: &B) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: f64| {
+        for b in x.to_bits().to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    for i in 0..6 {
+        for x in [l.motor_angle_rad(i), l.motor_speed_rad_s(i), l.current_a(i)] {
+            eat(x);
+        }
+        for x in [f.motor_angle_rad(i), f.motor_speed_rad_s(i), f.current_a(i)] {
+            eat(x);
+        }
+    }
+    h
+}
+
+fn sans_io(seconds: f64) -> (f64, f64, u64) {
     let (mut l, mut f) = rigs();
     enable(&mut l);
     enable(&mut f);
@@ -133,7 +153,11 @@ fn sans_io(seconds: f64) -> (f64, f64) {
     let (wall, cpu) = watch.stop();
     assert!(frames >= cycles * 24, "TPDOs flowed: {frames}");
     assert_eq!(l.stats().voltage_clipped_steps, 0);
-    (seconds / wall, seconds / cpu)
+    (
+        seconds / wall,
+        seconds / cpu,
+        fingerprint(l.plant(), f.plant()),
+    )
 }
 
 /// CPU ns per plant step.
@@ -216,10 +240,10 @@ fn main() {
         .unwrap_or(if quick { 0.05 } else { 2.0 });
     let steps = if quick { 1_000 } else { 100_000 };
 
-    let (wall, rtf) = sans_io(seconds);
+    let (wall, rtf, print) = sans_io(seconds);
     println!(
         "rtf/sans-io: both rigs (12 drives, 10 kHz physics, 1 kHz SYNC, CSP hold): \
-         {rtf:.1}x real time per CPU second ({wall:.1}x wall)"
+         {rtf:.1}x real time per CPU second ({wall:.1}x wall); state fingerprint {print:016x}"
     );
     let (wall_r, cpu_r) = through_runners(seconds);
     println!(

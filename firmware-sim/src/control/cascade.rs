@@ -129,6 +129,11 @@ pub struct Cascade {
     speed_ref_rad_s: f32,
     current_ref_a: f32,
     saturation: u8,
+    // Fixed by the configuration, derived once instead of every tick (same values: the
+    // same expressions): motor rad per count, speed-loop period, the speed filter's h/(τ+h).
+    rad_per_count: f32,
+    speed_period_s: f32,
+    speed_filter_alpha: f32,
 }
 
 impl Cascade {
@@ -151,6 +156,10 @@ impl Cascade {
             speed_ref_rad_s: 0.0,
             current_ref_a: 0.0,
             saturation: 0,
+            rad_per_count: config.rad_per_count(),
+            speed_period_s: config.speed_period_s(),
+            speed_filter_alpha: config.speed_period_s()
+                / (config.speed_filter_s + config.speed_period_s()),
         }
     }
 
@@ -190,17 +199,20 @@ impl Cascade {
         if stage != self.stage {
             self.change_stage(stage);
         }
-        let cfg = self.config;
+        let cfg = &self.config;
+        let (speed_divider, position_divider) = (cfg.speed_divider, cfg.position_divider);
+        let (position_limit, speed_limit) = (cfg.position.output_limit, cfg.speed.output_limit);
+        let back_emf_v_s_per_rad = cfg.back_emf_feedforward_v_s_per_rad;
         // Down-counters, not a modulo of a tick count: no glitch when a count wraps.
         let speed_due = self.speed_countdown == 0;
         if speed_due {
-            self.speed_countdown = cfg.speed_divider.max(1);
+            self.speed_countdown = speed_divider.max(1);
         }
         self.speed_countdown -= 1;
         let position_due = speed_due && self.position_countdown == 0;
         if speed_due {
             if self.position_countdown == 0 {
-                self.position_countdown = cfg.position_divider.max(1);
+                self.position_countdown = position_divider.max(1);
             }
             self.position_countdown -= 1;
         }
@@ -216,9 +228,9 @@ impl Cascade {
         if stage == Stage::Position && position_due {
             // Integer error first: exact whatever the absolute position.
             let error_rad =
-                (setpoint.position_counts - m.position_counts) as f32 * cfg.rad_per_count();
+                (setpoint.position_counts - m.position_counts) as f32 * self.rad_per_count;
             let pid = self.position.update_error(error_rad, self.speed_est_rad_s);
-            let limit = cfg.position.output_limit;
+            let limit = position_limit;
             self.speed_ref_rad_s =
                 (self.lag.update(pid) + setpoint.speed_rad_s).clamp(-limit, limit);
             self.set_bit(0, self.position.is_saturated());
@@ -230,16 +242,16 @@ impl Cascade {
             let pid = self
                 .speed
                 .update(self.speed_ref_rad_s, self.speed_est_rad_s);
-            let limit = cfg.speed.output_limit;
+            let limit = speed_limit;
             self.current_ref_a = (pid + setpoint.current_a).clamp(-limit, limit);
             self.set_bit(1, self.speed.is_saturated());
         }
         if stage == Stage::Current {
-            let limit = cfg.speed.output_limit;
+            let limit = speed_limit;
             self.current_ref_a = setpoint.current_a.clamp(-limit, limit);
         }
 
-        let feedforward_v = cfg.back_emf_feedforward_v_s_per_rad * self.speed_est_rad_s;
+        let feedforward_v = back_emf_v_s_per_rad * self.speed_est_rad_s;
         let pi = self.current.update(self.current_ref_a, m.current_a);
         let voltage_v = pi + feedforward_v;
         self.set_bit(2, self.current.is_saturated());
@@ -272,11 +284,9 @@ impl Cascade {
     }
 
     fn estimate_speed(&mut self, counts: i64) {
-        let h = self.config.speed_period_s();
         if let Some(last) = self.last_counts {
-            let raw = (counts - last) as f32 * self.config.rad_per_count() / h;
-            let alpha = h / (self.config.speed_filter_s + h);
-            self.speed_est_rad_s += alpha * (raw - self.speed_est_rad_s);
+            let raw = (counts - last) as f32 * self.rad_per_count / self.speed_period_s;
+            self.speed_est_rad_s += self.speed_filter_alpha * (raw - self.speed_est_rad_s);
         }
         self.last_counts = Some(counts);
     }

@@ -34,6 +34,10 @@ pub struct PidGains {
 pub struct Pid {
     gains: PidGains,
     period_s: f32,
+    // Derived from the gains and the period once, not every sample (what a drive MCU
+    // precomputes when the gains are written): the derivative filter's h/(τ+h), and ki·h.
+    derivative_alpha: f32,
+    ki_h: f32,
     integral: f32,
     derivative: f32,
     last_measurement: Option<f32>,
@@ -46,6 +50,8 @@ impl Pid {
         Pid {
             gains,
             period_s,
+            derivative_alpha: derivative_alpha(&gains, period_s),
+            ki_h: gains.ki * period_s,
             integral: 0.0,
             derivative: 0.0,
             last_measurement: None,
@@ -61,6 +67,8 @@ impl Pid {
     /// Replace the gains (e.g. written through the object dictionary); state is kept.
     pub fn set_gains(&mut self, gains: PidGains) {
         self.gains = gains;
+        self.derivative_alpha = derivative_alpha(&gains, self.period_s);
+        self.ki_h = gains.ki * self.period_s;
         self.integral = self.integral.clamp(-gains.output_limit, gains.output_limit);
     }
 
@@ -101,18 +109,16 @@ impl Pid {
             0.0
         };
         let g = &self.gains;
-        let h = self.period_s;
         let limit = g.output_limit;
 
         // Filtered derivative: d ← d + h/(τ+h)·(raw − d).
-        let alpha = h / (g.derivative_filter_s + h);
-        self.derivative += alpha * (measurement_rate - self.derivative);
+        self.derivative += self.derivative_alpha * (measurement_rate - self.derivative);
 
         let unsaturated = g.kp * error + self.integral - g.kd * self.derivative;
         let pushes_further =
             (unsaturated >= limit && error > 0.0) || (unsaturated <= -limit && error < 0.0);
         if !pushes_further {
-            self.integral = (self.integral + g.ki * h * error).clamp(-limit, limit);
+            self.integral = (self.integral + self.ki_h * error).clamp(-limit, limit);
         }
         let out = g.kp * error + self.integral - g.kd * self.derivative;
         let clamped = if out.is_nan() {
@@ -123,6 +129,11 @@ impl Pid {
         self.saturated = clamped != out;
         clamped
     }
+}
+
+/// The derivative filter's `h/(τ+h)`.
+fn derivative_alpha(g: &PidGains, period_s: f32) -> f32 {
+    period_s / (g.derivative_filter_s + period_s)
 }
 
 #[cfg(test)]

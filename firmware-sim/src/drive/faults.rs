@@ -56,6 +56,8 @@ impl Fault {
 pub struct FaultMonitor {
     following_since: Option<Instant>,
     stuck_since: Option<(Instant, i64)>,
+    // The following-error window in counts, computed at the first check.
+    window_counts: Option<f32>,
 }
 
 /// How long a driven motor may show no encoder movement before it is an encoder fault.
@@ -94,7 +96,10 @@ impl FaultMonitor {
             return None;
         }
 
-        let window_counts = p.following_error_window_rad / params.cascade.rad_per_count();
+        // The window and the resolution are fixed at build: divide once.
+        let window_counts = *self
+            .window_counts
+            .get_or_insert_with(|| p.following_error_window_rad / params.cascade.rad_per_count());
         if stage == Stage::Position && window_counts > 0.0 {
             let err = (position_target_counts - m.position_counts).abs() as f32;
             if err > window_counts {

@@ -144,10 +144,15 @@ pub struct DriveFirmware<B: Board> {
     commands_stale: bool,
     // Event-queue drops seen so far: a lost event may have been a write.
     events_dropped: u32,
+    // Encoder counts per motor radian (the resolution is fixed at build), derived once.
+    counts_per_rad: f32,
+    // The node's earliest deadline, refreshed after every call that can move one (the
+    // simulator asks at every physics step; the node's own answer walks all its timers).
+    next_timeout: Option<Instant>,
 }
 
 /// Ticks between refreshes of the actual values in the dictionary when no frame asks.
-const ACTUALS_EVERY: u32 = 10;
+const ACTUALS_EVERY: u32 = 100;
 
 impl<B: Board> DriveFirmware<B> {
     /// A drive with node id `node` and its parameters, over `board`, not yet booted.
@@ -175,6 +180,8 @@ impl<B: Board> DriveFirmware<B> {
             commands: Commands::NONE,
             commands_stale: true,
             events_dropped: 0,
+            counts_per_rad: 1.0 / params.cascade.rad_per_count(),
+            next_timeout: None,
         };
         fw.store_parameters()?;
         Ok(fw)
@@ -232,6 +239,7 @@ impl<B: Board> DriveFirmware<B> {
         self.drive.init_done();
         self.process_events(now);
         self.publish_status(now);
+        self.next_timeout = self.node.poll_timeout();
     }
 
     /// Feed a received frame.
@@ -246,6 +254,7 @@ impl<B: Board> DriveFirmware<B> {
         self.node.handle_frame(now, frame);
         self.process_events(now);
         self.publish_status(now);
+        self.next_timeout = self.node.poll_timeout();
     }
 
     /// Wake up at or after [`Self::poll_timeout`].
@@ -253,6 +262,7 @@ impl<B: Board> DriveFirmware<B> {
         self.node.handle_timeout(now);
         self.process_events(now);
         self.publish_status(now);
+        self.next_timeout = self.node.poll_timeout();
     }
 
     /// One current-loop period: sample, protect, control, actuate.
@@ -317,7 +327,7 @@ impl<B: Board> DriveFirmware<B> {
 
     /// When to call [`Self::handle_timeout`].
     pub fn poll_timeout(&self) -> Option<Instant> {
-        self.node.poll_timeout()
+        self.next_timeout
     }
 
     // ---- internals ----
@@ -555,7 +565,7 @@ impl<B: Board> DriveFirmware<B> {
             self.commands_stale = false;
         }
         let cmd = self.commands;
-        let counts_per_rad = 1.0 / self.rad_per_count();
+        let counts_per_rad = self.counts_per_rad;
         let decel = self
             .params
             .protection
@@ -719,10 +729,11 @@ impl<B: Board> DriveFirmware<B> {
         let _ = self.od().write_u16(0x603F, 0, code as u16);
         self.node
             .signal_error(now, code, fault.manufacturer_bytes());
+        self.next_timeout = self.node.poll_timeout();
     }
 
     fn write_actuals(&mut self, m: &Measurement) {
-        let counts_per_rad = 1.0 / self.rad_per_count();
+        let counts_per_rad = self.counts_per_rad;
         let rated_a = self.params.motor.rated_current_a.max(1e-6);
         let per_mille = |x: f32| (x * 1000.0).clamp(i16::MIN as f32, i16::MAX as f32) as i16;
         let v = self.cascade.speed_estimate_rad_s() * counts_per_rad;
@@ -748,9 +759,13 @@ impl<B: Board> DriveFirmware<B> {
             let _ = self.od().write_u16(0x6041, 0, sw);
             let _ = self.od().write_i8(0x6061, 0, mode);
             self.last_statusword = sw;
+            // Event-driven TPDOs carry actual values too: bring them up to date first.
+            let m = self.last_measurement;
+            self.write_actuals(&m);
             for n in PdoNum::ALL {
                 self.node.trigger_tpdo(now, n);
             }
+            self.next_timeout = self.node.poll_timeout();
         }
     }
 }

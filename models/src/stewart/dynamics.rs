@@ -151,6 +151,53 @@ impl LeaderDynamics {
     /// `M_tw` and the bias wrench `h_tw` (velocity products and gravity): the wrench the
     /// legs must apply for `[p̈; ω̇] = 0`.
     pub fn twist_terms(&self, legs: &Legs, twist: &Twist) -> (Matrix6<f64>, Vector6<f64>) {
+        // Leg i adds, with sᵢ = [aᵢ; rᵢ × aᵢ] and Aᵢ = αᵢ I + βᵢ aᵢaᵢᵀ projected through
+        // [I, −rᵢ×]:  βᵢ sᵢsᵢᵀ + αᵢ [I, −rᵢ×; rᵢ×, −(rᵢ×)²],  and (rᵢ×)² = rᵢrᵢᵀ − |rᵢ|² I.
+        // So the six legs are six rank-one updates plus the sums Σα, Σαr, Σαrrᵀ, Σα|r|²,
+        // assembled once: a third of the arithmetic of forming each leg's blocks.
+        let mut m = Matrix6::zeros();
+        let mut h = Vector6::zeros();
+        let iw = legs.rotation * self.platform_inertia_kg_m2 * legs.rotation.transpose();
+        let w = twist.fixed_rows::<3>(3).into_owned();
+        h[2] = self.platform_mass_kg * self.gravity_m_s2;
+        h.fixed_rows_mut::<3>(3).copy_from(&w.cross(&(iw * w)));
+        let (mut sum_a, mut sum_a_r2) = (0.0, 0.0);
+        let mut sum_a_r = Vector3::zeros();
+        let mut sum_a_rrt = Matrix3::zeros();
+        for i in 0..6 {
+            let t = self.leg_terms(legs, i, twist);
+            let a = legs.units[i];
+            let r = legs.arms_m[i];
+            let ra = r.cross(&a);
+            let s = Vector6::new(a.x, a.y, a.z, ra.x, ra.y, ra.z);
+            m.ger(t.along_extra, &s, &s, 1.0);
+            sum_a += t.across;
+            sum_a_r += r * t.across;
+            sum_a_rrt.ger(t.across, &r, &r, 1.0);
+            sum_a_r2 += t.across * r.norm_squared();
+            let mut hf = h.fixed_rows_mut::<3>(0);
+            hf += t.bias_n;
+            let mut hm = h.fixed_rows_mut::<3>(3);
+            hm += r.cross(&t.bias_n);
+        }
+        let rx = skew(&sum_a_r);
+        let mut tl = m.fixed_view_mut::<3, 3>(0, 0);
+        tl += Matrix3::identity() * (self.platform_mass_kg + sum_a);
+        let mut tr = m.fixed_view_mut::<3, 3>(0, 3);
+        tr -= rx;
+        let mut bl = m.fixed_view_mut::<3, 3>(3, 0);
+        bl += rx;
+        let mut br = m.fixed_view_mut::<3, 3>(3, 3);
+        br += iw - sum_a_rrt + Matrix3::identity() * sum_a_r2;
+        // Rank-one updates round (βsᵢ)sⱼ and (βsⱼ)sᵢ apart: keep M exactly symmetric.
+        m.fill_upper_triangle_with_lower_triangle();
+        (m, h)
+    }
+
+    /// [`Self::twist_terms`] formed leg block by leg block, the way the equations read: the
+    /// oracle the rank-one form is tested against.
+    #[cfg(test)]
+    fn twist_terms_by_blocks(&self, legs: &Legs, twist: &Twist) -> (Matrix6<f64>, Vector6<f64>) {
         let mut m = Matrix6::zeros();
         let mut h = Vector6::zeros();
         let iw = legs.rotation * self.platform_inertia_kg_m2 * legs.rotation.transpose();
@@ -165,9 +212,6 @@ impl LeaderDynamics {
             let a = legs.units[i];
             let r = legs.arms_m[i];
             let rx = skew(&r);
-            // With Aᵢ = α I + β a aᵀ and rx a = r × a:
-            //   Aᵢ rx    = α rx − β a (r × a)ᵀ,
-            //   rx Aᵢ rx = α rx² − β (r × a)(r × a)ᵀ.
             let (alpha, beta) = (t.across, t.along_extra);
             let ra = r.cross(&a);
             let a_rx = rx * alpha - a * ra.transpose() * beta;
@@ -331,4 +375,41 @@ pub fn pose_to_twist_matrix(pose: &Pose) -> Matrix6<f64> {
     t.fixed_view_mut::<3, 3>(3, 3)
         .copy_from(&euler_rate_matrix(pose[4], pose[5]));
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stewart::params::LeaderRig;
+
+    #[test]
+    fn rank_one_form_equals_the_leg_blocks() {
+        let dy = LeaderDynamics::new(&LeaderRig::paper());
+        // A spread of poses and twists through the workspace (deterministic).
+        let mut worst = 0.0f64;
+        for k in 0..200 {
+            let f = |j: usize| ((k * 7 + j * 13) as f64 * 0.618_034).fract() * 2.0 - 1.0;
+            let pose = Pose::new(
+                0.03 * f(0),
+                0.03 * f(1),
+                0.02 * f(2),
+                0.15 * f(3),
+                0.15 * f(4),
+                0.2 * f(5),
+            );
+            let twist = Twist::new(0.1 * f(6), 0.1 * f(7), 0.1 * f(8), f(9), f(10), f(11));
+            let legs = Legs::new(dy.geometry(), &pose);
+            let (m1, h1) = dy.twist_terms(&legs, &twist);
+            let (m0, h0) = dy.twist_terms_by_blocks(&legs, &twist);
+            let dm = (m1 - m0).abs().max() / m0.abs().max();
+            let dh = (h1 - h0).abs().max() / h0.abs().max();
+            assert!(
+                dm < 1e-13 && dh < 1e-13,
+                "pose {pose:?}: ΔM {dm:e}, Δh {dh:e}"
+            );
+            assert_eq!(m1, m1.transpose(), "M_tw stays exactly symmetric");
+            worst = worst.max(dm);
+        }
+        println!("largest relative difference of M_tw: {worst:e}");
+    }
 }
