@@ -222,11 +222,19 @@ fn main() -> ExitCode {
             };
         }
     };
-    let runtime = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-    {
+    // The demo's simulators, bus loggers and control loop hand each other every SYNC
+    // cycle: on one thread those hand-offs are function calls, across threads they are
+    // wake-ups (a 15 s demo: 0.62 s wall on one thread, 1.0 s on two workers). Against
+    // real buses the control loop keeps a worker of its own.
+    let builder = if matches!(cli.command, Command::Demo { .. }) {
+        tokio::runtime::Builder::new_current_thread()
+    } else {
+        let mut b = tokio::runtime::Builder::new_multi_thread();
+        b.worker_threads(2);
+        b
+    };
+    let mut builder = builder;
+    let runtime = match builder.enable_all().build() {
         Ok(r) => r,
         Err(e) => {
             eprintln!("tether: cannot start the async runtime: {e}");

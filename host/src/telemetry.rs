@@ -5,6 +5,13 @@
 //! silently: [`Recorder::finish`] returns the counts and the run reports them. The writer
 //! flushes on every exit path: an explicit `finish`, and `Drop` (which also runs while a
 //! panic unwinds the control thread).
+//!
+//! Lines travel in batches of [`BATCH_LINES`]: one queue message (and at most one wake-up
+//! of the writer) per batch, not per line. Per line, a lock-step demo spent most of its
+//! wall time in futex wake-ups between the control thread and the writers (41 514 futex
+//! calls, 0.68 s of a 1.0 s run). A batch still being filled is sent by `flush` and
+//! `finish` (so by `Drop` too): what a crash that unwinds can lose is nothing; what a
+//! SIGKILL can lose is at most one batch per file, as it could lose the queue before.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -32,8 +39,12 @@ pub struct RecordStats {
     pub dropped: u64,
 }
 
+/// Lines per queue message.
+pub const BATCH_LINES: usize = 256;
+
 enum Msg {
-    Line(String),
+    /// Newline-terminated lines, and how many.
+    Lines(String, u64),
     Flush,
 }
 
@@ -42,13 +53,16 @@ pub struct Recorder {
     path: PathBuf,
     tx: Option<SyncSender<Msg>>,
     writer: Option<JoinHandle<Result<u64, io::Error>>>,
+    // The batch being filled, and its line count.
+    batch: String,
+    batch_lines: u64,
     dropped: u64,
     result: Option<Result<RecordStats, RecordError>>,
 }
 
 impl Recorder {
     /// Create (truncate) `path`, write `header` lines if any, and start the writer with a
-    /// queue of `capacity` lines.
+    /// queue of `capacity` lines (rounded up to whole batches).
     pub fn create(path: &Path, header: &[String], capacity: usize) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|source| RecordError {
             path: path.to_path_buf(),
@@ -61,17 +75,16 @@ impl Recorder {
                 source,
             })?;
         }
-        let (tx, rx) = sync_channel::<Msg>(capacity.max(1));
+        let (tx, rx) = sync_channel::<Msg>(capacity.div_ceil(BATCH_LINES).max(1));
         let writer = std::thread::Builder::new()
             .name("tether-recorder".into())
             .spawn(move || -> Result<u64, io::Error> {
                 let mut written = 0u64;
                 for msg in rx {
                     match msg {
-                        Msg::Line(line) => {
-                            out.write_all(line.as_bytes())?;
-                            out.write_all(b"\n")?;
-                            written += 1;
+                        Msg::Lines(lines, n) => {
+                            out.write_all(lines.as_bytes())?;
+                            written += n;
                         }
                         Msg::Flush => out.flush()?,
                     }
@@ -87,25 +100,53 @@ impl Recorder {
             path: path.to_path_buf(),
             tx: Some(tx),
             writer: Some(writer),
+            batch: String::new(),
+            batch_lines: 0,
             dropped: 0,
             result: None,
         })
     }
 
-    /// Queue one line (without its newline). Never blocks; a full queue drops and counts.
+    /// Queue one line (without its newline). Never blocks; a full queue drops the batch
+    /// and counts its lines.
     pub fn record(&mut self, line: String) {
-        if let Some(tx) = &self.tx {
-            match tx.try_send(Msg::Line(line)) {
-                Ok(()) => {}
-                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                    self.dropped += 1
-                }
-            }
+        if self.tx.is_none() {
+            self.dropped += 1;
+            return;
+        }
+        if self.batch.is_empty() {
+            self.batch.reserve(BATCH_LINES * (line.len() + 1));
+        }
+        self.batch.push_str(&line);
+        self.batch.push('\n');
+        self.batch_lines += 1;
+        if self.batch_lines >= BATCH_LINES as u64 {
+            self.send_batch();
         }
     }
 
-    /// Ask the writer to flush what it has (e.g. at a phase boundary). Never blocks.
+    fn send_batch(&mut self) {
+        if self.batch_lines == 0 {
+            return;
+        }
+        let lines = std::mem::take(&mut self.batch);
+        let n = std::mem::take(&mut self.batch_lines);
+        let sent = self
+            .tx
+            .as_ref()
+            .is_some_and(|tx| match tx.try_send(Msg::Lines(lines, n)) {
+                Ok(()) => true,
+                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => false,
+            });
+        if !sent {
+            self.dropped += n;
+        }
+    }
+
+    /// Hand the writer what is batched and ask it to flush (e.g. at a phase boundary).
+    /// Never blocks.
     pub fn flush(&mut self) {
+        self.send_batch();
         if let Some(tx) = &self.tx {
             let _ = tx.try_send(Msg::Flush);
         }
@@ -121,6 +162,14 @@ impl Recorder {
     pub fn finish(&mut self) -> Result<RecordStats, RecordError> {
         if let Some(r) = &self.result {
             return clone_result(r, &self.path);
+        }
+        // The last batch may wait for room: the writer is draining, and nothing is lost.
+        if let Some(tx) = &self.tx {
+            let lines = std::mem::take(&mut self.batch);
+            let n = std::mem::take(&mut self.batch_lines);
+            if n > 0 && tx.send(Msg::Lines(lines, n)).is_err() {
+                self.dropped += n;
+            }
         }
         self.tx = None; // closing the channel ends the writer's loop
         let result = match self.writer.take().map(JoinHandle::join) {
