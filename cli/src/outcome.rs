@@ -123,6 +123,19 @@ pub struct Summary {
     pub overruns: u64,
     /// How both rigs were brought to rest after a stop.
     pub safe_stop: Option<SafeStop>,
+    /// Simulated against wall time (`demo`): measured, so here and not in metrics.json.
+    pub speed: Option<Speed>,
+}
+
+/// How fast a lock-step run went.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Speed {
+    /// Simulated time of the leader rig's bus at the end, s.
+    pub simulated_s: f64,
+    /// Wall time from the simulators' start to the host's end, s.
+    pub wall_s: f64,
+    /// `simulated_s / wall_s`.
+    pub real_time_factor: f64,
 }
 
 impl Summary {
@@ -138,6 +151,7 @@ impl Summary {
             host: Vec::new(),
             overruns: 0,
             safe_stop: None,
+            speed: None,
         }
     }
 

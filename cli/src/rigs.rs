@@ -19,7 +19,7 @@ use tether_models::stewart::{LeaderPlant, LeaderRig};
 
 use crate::config::{rig_bus_from_plant, RunConfig, Transport};
 use crate::experiment::{self, Execution, ExperimentReport, FileRecord};
-use crate::outcome::{conclude, join_error, report_outcome, HostSummary};
+use crate::outcome::{conclude, join_error, report_outcome, HostSummary, Speed};
 use crate::workers::{sim_outcome, spawn_logger, spawn_sim, PanicAt, SimFigures};
 use crate::Failure;
 
@@ -312,10 +312,11 @@ pub async fn demo(
             .filter(|p| p.leader == leader)
             .map(|p| p.at_s)
     };
+    let started = std::time::Instant::now();
     let lsim = spawn_sim(
         leader_rig,
         lsim_ep.clone(),
-        lclock,
+        lclock.clone(),
         &rigs.leader_sim.file.faults,
         panic_at(true),
         stop_rx.clone(),
@@ -340,6 +341,8 @@ pub async fn demo(
         stop.clone(),
     )
     .await;
+    let wall_s = started.elapsed().as_secs_f64();
+    let simulated_s = tether_drivers::Clock::now(&lclock).as_secs_f64();
 
     // Wind down on every path. Let the simulators take every frame the host sent before
     // they stop (a lock-step simulator finishes the frame it took before it looks at the
@@ -382,6 +385,11 @@ pub async fn demo(
     let (mut summary, report) = conclude(host, errors);
     summary.simulators = sims;
     summary.bus_logs = logs;
+    summary.speed = Some(Speed {
+        simulated_s,
+        wall_s,
+        real_time_factor: simulated_s / wall_s.max(1e-9),
+    });
     if let Some(report) = report {
         let bus_fig = |name: &str, bus: &VirtualBus, log: RecordStats| {
             let s = bus.stats();
@@ -408,6 +416,10 @@ pub async fn demo(
         experiment::write_metrics(&out.join("timing.json"), &metrics.experiment.timing)
             .map_err(Failure::Run)?;
         print_summary(&metrics.experiment, &metrics.simulators, &out);
+        println!(
+            "simulated {simulated_s:.1} s in {wall_s:.2} s wall: {:.1}x real time (summary.json `speed`)",
+            simulated_s / wall_s.max(1e-9)
+        );
     }
     report_outcome(&summary, &out)
 }

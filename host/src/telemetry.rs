@@ -245,8 +245,11 @@ pub fn candump_line(
         }
         None => s.push('#'),
     }
+    // By table, not `write!` per byte: a demo writes ~200 000 of these lines.
+    const HEX: &[u8; 16] = b"0123456789ABCDEF";
     for b in data {
-        let _ = write!(s, "{b:02X}");
+        s.push(char::from(HEX[usize::from(b >> 4)]));
+        s.push(char::from(HEX[usize::from(b & 0xF)]));
     }
     s
 }
