@@ -3,7 +3,7 @@
 
 mod support;
 
-use support::{counts_per_rad, Bench};
+use support::{counts_per_rad, leader_bench};
 use tether_canopen::emcy::EmcyCode;
 use tether_canopen::master::MasterEvent;
 use tether_canopen::sdo::SdoClientEvent;
@@ -15,7 +15,7 @@ const SYNC: Option<Duration> = Some(Duration::from_millis(2));
 
 #[test]
 fn identity_device_type_and_supported_modes_over_sdo() {
-    let mut b = Bench::new();
+    let mut b = leader_bench();
     // Six boot-up messages (0x700 + id, data 0x00).
     let boots = b
         .from_drives
@@ -43,7 +43,7 @@ fn identity_device_type_and_supported_modes_over_sdo() {
 
 #[test]
 fn cia402_walk_produces_the_tabulated_statuswords() {
-    let mut b = Bench::new();
+    let mut b = leader_bench();
     b.nmt_start_all();
     assert_eq!(b.read_u16(2, 0x6041) & 0x4F, 0x40, "switch on disabled");
     b.write_ok(2, 0x6040, 0, &0x06u16.to_le_bytes());
@@ -65,7 +65,7 @@ fn cia402_walk_produces_the_tabulated_statuswords() {
 
 #[test]
 fn csv_follows_a_velocity_step_through_the_firmware() {
-    let mut b = Bench::new();
+    let mut b = leader_bench();
     b.nmt_start_all();
     b.write_ok(1, 0x6060, 0, &[9]); // CSV
     b.enable(1);
@@ -98,7 +98,7 @@ fn csv_follows_a_velocity_step_through_the_firmware() {
 
 #[test]
 fn csp_holds_position_with_the_platform_weight_on_the_leg() {
-    let mut b = Bench::new();
+    let mut b = leader_bench();
     b.nmt_start_all();
     for id in 1..=6 {
         b.enable(id); // CSP is the default mode; target = where the motor is
@@ -115,7 +115,7 @@ fn csp_holds_position_with_the_platform_weight_on_the_leg() {
 
 #[test]
 fn injected_over_current_faults_the_drive_with_emcy_and_fault_reset_clears_it() {
-    let mut b = Bench::new();
+    let mut b = leader_bench();
     b.nmt_start_all();
     b.write_ok(4, 0x6060, 0, &[9]);
     b.enable(4);
@@ -151,7 +151,7 @@ fn injected_over_current_faults_the_drive_with_emcy_and_fault_reset_clears_it() 
 
 #[test]
 fn lost_host_heartbeat_quick_stops_and_disables() {
-    let mut b = Bench::new();
+    let mut b = leader_bench();
     // Consume the host's heartbeat (node 0x7F) with a 50 ms timeout on node 5.
     let hb = (0x7Fu32 << 16) | 50;
     b.write_ok(5, 0x1016, 1, &hb.to_le_bytes());
@@ -184,7 +184,7 @@ fn lost_host_heartbeat_quick_stops_and_disables() {
 #[test]
 fn lock_step_runs_are_bit_for_bit_repeatable() {
     let run = || {
-        let mut b = Bench::new();
+        let mut b = leader_bench();
         b.nmt_start_all();
         b.write_ok(2, 0x6060, 0, &[9]);
         b.enable(2);
@@ -203,7 +203,7 @@ fn lock_step_runs_are_bit_for_bit_repeatable() {
 
 #[test]
 fn csp_over_rpdo_interpolates_between_syncs_and_tracks_a_sine() {
-    let mut b = Bench::new();
+    let mut b = leader_bench();
     b.write_ok(1, 0x1006, 0, &2000u32.to_le_bytes()); // 2 ms cycle
     b.nmt_start_all();
     b.enable(1);

@@ -1,9 +1,9 @@
 //! Fault injection from the sim rig description (what `--silent-node`, `--encoder-stuck`
 //! and `--over-current` add): the drives react on the bus as real ones would.
 
-mod sim_support;
+mod support;
 
-use sim_support::Bench;
+use support::Bench;
 use tether_canopen::emcy::EmcyCode;
 use tether_canopen::master::MasterEvent;
 use tether_firmware_sim::sim::config::{BuiltRig, FaultPlan, RigKind, SimRigConfig, TimedNode};

@@ -2,9 +2,9 @@
 //! CSP holds the rest pose against gravity, CSP tracks smooth joint trajectories, CSV
 //! velocity steps settle within the stated times.
 
-mod sim_support;
+mod support;
 
-use sim_support::{follower, Bench};
+use support::{follower, Bench};
 use tether_hal::time::Duration;
 use tether_models::plant::Plant;
 use tether_models::puma::FollowerPlant;

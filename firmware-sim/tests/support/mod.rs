@@ -1,5 +1,5 @@
-//! Test bench: one simulated rig and a CANopen master wired frame-to-frame on virtual
-//! time (quinn's `Pair::step`, for a master and six drives).
+//! Test bench for the firmware-sim tests: a [`SimRig`] of either plant and a CANopen master
+//! wired frame-to-frame on virtual time (quinn's `Pair::step`, for a master and six drives).
 #![allow(dead_code)]
 
 use tether_canopen::master::{Master, MasterEvent};
@@ -7,10 +7,12 @@ use tether_canopen::nmt::{NmtCommand, Target};
 use tether_canopen::sdo::{ObjectAddr, SdoClientEvent};
 use tether_canopen::{CanMsg, NodeId};
 use tether_firmware_sim::drive::DriveParams;
+use tether_firmware_sim::sim::config::{BuiltRig, RigKind, SimRigConfig};
 use tether_firmware_sim::sim::rig::{RigSettings, SimRig};
 use tether_hal::time::Duration;
 use tether_hal::Instant;
 use tether_models::plant::Plant;
+use tether_models::puma::FollowerPlant;
 use tether_models::stewart::{LeaderPlant, LeaderRig};
 
 pub const COUNTS_PER_REV: u32 = 4096;
@@ -34,8 +36,7 @@ pub fn settings() -> RigSettings {
     leader_description().file.settings()
 }
 
-fn leader_description() -> tether_firmware_sim::sim::config::SimRigConfig {
-    use tether_firmware_sim::sim::config::{RigKind, SimRigConfig};
+fn leader_description() -> SimRigConfig {
     SimRigConfig::builtin(RigKind::Leader).expect("rigs/leader-sim.toml is valid")
 }
 
@@ -43,20 +44,49 @@ pub fn node(id: u8) -> NodeId {
     NodeId::new(id).unwrap()
 }
 
-pub struct Bench {
-    pub rig: SimRig<LeaderPlant>,
+/// The paper's leader plant with the committed leader drive tuning, on a bench.
+pub fn leader_bench() -> Bench<LeaderPlant> {
+    let plant = LeaderPlant::new(&LeaderRig::paper());
+    Bench::new(SimRig::new(plant, leader_params(), settings()).unwrap())
+}
+
+/// The built-in follower rig.
+pub fn follower() -> SimRig<FollowerPlant> {
+    match SimRigConfig::builtin(RigKind::Follower)
+        .unwrap()
+        .build()
+        .unwrap()
+    {
+        BuiltRig::Follower(r) => r,
+        BuiltRig::Leader(_) => unreachable!(),
+    }
+}
+
+/// The built-in leader rig.
+pub fn leader() -> SimRig<LeaderPlant> {
+    match SimRigConfig::builtin(RigKind::Leader)
+        .unwrap()
+        .build()
+        .unwrap()
+    {
+        BuiltRig::Leader(r) => r,
+        BuiltRig::Follower(_) => unreachable!(),
+    }
+}
+
+pub struct Bench<P: Plant> {
+    pub rig: SimRig<P>,
     pub master: Master<8>,
     pub events: Vec<(Instant, MasterEvent)>,
     /// Every frame the drives sent, with time.
     pub from_drives: Vec<(Instant, CanMsg)>,
 }
 
-impl Bench {
-    pub fn new() -> Self {
-        let plant = LeaderPlant::new(&LeaderRig::paper());
-        let mut rig = SimRig::new(plant, leader_params(), settings()).unwrap();
+impl<P: Plant> Bench<P> {
+    /// `rig` booted, with a master that knows its nodes.
+    pub fn new(mut rig: SimRig<P>) -> Self {
         let mut master = Master::new();
-        for id in 1..=6 {
+        for &id in &rig.settings().node_ids {
             master.add_node(node(id), None).unwrap();
         }
         rig.boot();
@@ -135,8 +165,10 @@ impl Bench {
     }
 
     pub fn read_u16(&mut self, id: u8, index: u16) -> u16 {
-        let d = self.sdo_read(id, index, 0).unwrap();
-        u16::from_le_bytes([d[0], d[1]])
+        match self.sdo_read(id, index, 0) {
+            Ok(d) => u16::from_le_bytes([d[0], d[1]]),
+            Err(e) => panic!("read 0x{index:04X} of node {id}: {e:?}"),
+        }
     }
 
     pub fn write_ok(&mut self, id: u8, index: u16, sub: u8, data: &[u8]) {
@@ -176,5 +208,22 @@ impl Bench {
 
     pub fn motor_speed(&self, axis: usize) -> f64 {
         self.rig.plant().motor_speed_rad_s(axis)
+    }
+
+    /// One SYNC cycle: RPDO1 (controlword 0x0F + target) to each listed node, SYNC, run
+    /// one period.
+    pub fn csp_cycle(&mut self, targets: &[(u8, i32)], period: Duration) {
+        for &(id, target) in targets {
+            let mut data = [0u8; 6];
+            data[..2].copy_from_slice(&0x0Fu16.to_le_bytes());
+            data[2..].copy_from_slice(&target.to_le_bytes());
+            self.master
+                .send(CanMsg::new(0x200 + u16::from(id), &data).unwrap());
+        }
+        self.master.sync_now();
+        self.shuttle();
+        let t = self.now() + period;
+        self.rig.advance_to(t);
+        self.shuttle();
     }
 }
