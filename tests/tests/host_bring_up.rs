@@ -225,6 +225,7 @@ async fn a_silent_node_is_named_at_boot_up_and_at_its_first_sdo() {
     // Without the reset, the first SDO to node 3 times out.
     let mut s = setup(&[(2, silent)]);
     s.config.bring_up.reset_communication = false;
+    let attempts = u32::from(s.config.sdo_retries) + 1;
     let t0 = tokio::time::Instant::now();
     let e = match bring_up(s.host, s.config, Arc::new(TokioClock::new())).await {
         Err(e) => e,
@@ -246,8 +247,9 @@ async fn a_silent_node_is_named_at_boot_up_and_at_its_first_sdo() {
     );
     assert!(msg.contains("node 3") && msg.contains("0x1000:0"), "{msg}");
     let waited = t0.elapsed();
+    let each = Duration::from_millis(200);
     assert!(
-        waited >= Duration::from_millis(200) && waited < Duration::from_millis(400),
-        "waited the 200 ms SDO timeout once: {waited:?}"
+        waited >= each * attempts && waited < each * (attempts + 1),
+        "waited the 200 ms SDO timeout once per attempt ({attempts}): {waited:?}"
     );
 }

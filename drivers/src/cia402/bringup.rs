@@ -26,13 +26,13 @@ use tether_canopen::cia402::OperationMode;
 use tether_canopen::master::WritePlan;
 use tether_canopen::nmt::{NmtCommand, Target};
 use tether_canopen::pdo::{Direction, COB_INVALID};
-use tether_canopen::sdo::{ObjectAddr, SdoData, SdoFailure};
+use tether_canopen::sdo::{ObjectAddr, SdoData};
 use tether_hal::axis::Mode;
 use tether_hal::time::Duration;
 use tokio::time::Instant as TokioInstant;
 
 use super::config::RigBusConfig;
-use super::core::{RigCore, SdoTicket};
+use super::core::RigCore;
 use super::error::{BringUpError, ConfigError, RigError, Step};
 use super::layout::{NodeLayout, PdoSetup};
 use super::profile::{DriveProfile, ProfileMismatch, TorqueUnit};
@@ -40,6 +40,8 @@ use super::rig::{Cia402Rig, Wake};
 use crate::bus::CanBus;
 use crate::clock::SharedClock;
 use crate::error::BusError;
+
+mod transfers;
 
 /// CiA 402 servo drive (device type 0x1000).
 pub const SERVO_DEVICE_TYPE: u32 = 0x0002_0192;
@@ -51,6 +53,14 @@ pub(crate) enum Op {
     Read(ObjectAddr),
     /// Write 1–4 bytes (little-endian `value`, `len` bytes).
     Write(ObjectAddr, u32, u8),
+}
+
+impl Op {
+    fn addr(&self) -> ObjectAddr {
+        match *self {
+            Op::Read(a) | Op::Write(a, _, _) => a,
+        }
+    }
 }
 
 /// The mode's CiA 402 code.
@@ -186,96 +196,6 @@ impl<B: CanBus> Session<'_, B> {
         }
     }
 
-    /// Run each axis' ops in order, all axes at once; the results of the reads.
-    async fn run(
-        &mut self,
-        step: Step,
-        ops: Vec<Vec<Op>>,
-    ) -> Result<Vec<Vec<SdoData>>, BringUpError> {
-        let n = ops.len();
-        let timeout = self.rig.config().sdo_timeout();
-        let mut next = vec![0usize; n];
-        let mut inflight: Vec<Option<(SdoTicket, TokioInstant, ObjectAddr)>> = vec![None; n];
-        let mut reads: Vec<Vec<SdoData>> = vec![Vec::new(); n];
-        loop {
-            for i in 0..n {
-                if inflight[i].is_some() || next[i] >= ops[i].len() {
-                    continue;
-                }
-                let op = ops[i][next[i]];
-                next[i] += 1;
-                let now = self.rig.protocol_now();
-                let (addr, started) = match op {
-                    Op::Read(a) => (a, self.rig.core.start_sdo_read(now, i, a)),
-                    Op::Write(a, v, len) => {
-                        let bytes = v.to_le_bytes();
-                        let len = usize::from(len.clamp(1, 4));
-                        (a, self.rig.core.start_sdo_write(now, i, a, &bytes[..len]))
-                    }
-                };
-                let ticket = started.map_err(|e| self.sdo_start_error(i, step, addr, e))?;
-                inflight[i] = Some((ticket, TokioInstant::now() + timeout, addr));
-            }
-            let Some(until) = inflight.iter().flatten().map(|f| f.1).min() else {
-                return Ok(reads);
-            };
-            let got = self.pump(step, until).await?;
-            for i in 0..n {
-                let Some((ticket, deadline, addr)) = inflight[i] else {
-                    continue;
-                };
-                if let Some(done) = self.rig.core.take_sdo_done(ticket) {
-                    inflight[i] = None;
-                    match done.result {
-                        Ok(d) => {
-                            if matches!(ops[i][next[i] - 1], Op::Read(_)) {
-                                reads[i].push(d);
-                            }
-                        }
-                        Err(failure) => {
-                            self.failed = Some((i, ops[i][next[i] - 1]));
-                            return Err(self.sdo_error(i, step, addr, failure));
-                        }
-                    }
-                } else if !got && TokioInstant::now() >= deadline {
-                    self.failed = Some((i, ops[i][next[i] - 1]));
-                    return Err(self.sdo_error(i, step, addr, SdoFailure::Timeout));
-                }
-            }
-        }
-    }
-
-    fn sdo_error(
-        &self,
-        axis: usize,
-        step: Step,
-        addr: ObjectAddr,
-        failure: SdoFailure,
-    ) -> BringUpError {
-        BringUpError::Sdo {
-            bus: self.bus(),
-            node: self.node(axis),
-            step,
-            addr,
-            failure,
-        }
-    }
-
-    fn sdo_start_error(
-        &self,
-        axis: usize,
-        step: Step,
-        addr: ObjectAddr,
-        e: RigError,
-    ) -> BringUpError {
-        self.mismatch(
-            axis,
-            step,
-            format!("an idle SDO client for {addr}"),
-            e.to_string(),
-        )
-    }
-
     /// Read one object from every node.
     async fn read_all(
         &mut self,
@@ -312,24 +232,40 @@ impl<B: CanBus> Session<'_, B> {
         let now = self.rig.protocol_now();
         self.rig.core.handle_timeout(now);
         let waited = Duration::from_millis(opts.boot_timeout_ms.into());
-        let until = TokioInstant::now() + waited;
+        let mut until = TokioInstant::now() + waited;
         let n = self.rig.core.axes().len();
+        let mut retries = 0u8;
         loop {
             if (0..n).all(|i| self.rig.core.boot_seen(i)) {
                 return Ok(());
             }
-            if !self.pump(step, until).await? {
-                let nodes = (0..n)
-                    .filter(|&i| !self.rig.core.boot_seen(i))
-                    .map(|i| self.node(i))
-                    .collect();
+            if self.pump(step, until).await? {
+                continue;
+            }
+            let silent: Vec<usize> = (0..n).filter(|&i| !self.rig.core.boot_seen(i)).collect();
+            if retries >= opts.nmt_retries {
                 return Err(BringUpError::Silent {
                     bus: self.bus(),
                     step,
-                    nodes,
+                    nodes: silent.iter().map(|&i| self.node(i)).collect(),
                     waited_ms: waited.as_millis() as u64,
+                    retries,
                 });
             }
+            // The command or the boot-up was lost: reset those nodes again. Nothing is
+            // configured yet, so a second reset undoes nothing.
+            retries += 1;
+            self.rig.stats_mut().nmt_retries += 1;
+            for i in silent {
+                let node = self.rig.core.axes()[i].node();
+                self.rig
+                    .core
+                    .master_mut()
+                    .nmt(NmtCommand::ResetCommunication, Target::Node(node));
+            }
+            let now = self.rig.protocol_now();
+            self.rig.core.handle_timeout(now);
+            until = TokioInstant::now() + waited;
         }
     }
 
@@ -561,42 +497,69 @@ impl<B: CanBus> Session<'_, B> {
             .nmt(NmtCommand::Start, Target::All);
         let now = self.rig.protocol_now();
         self.rig.core.handle_timeout(now);
+        let max_retries = self.rig.config().bring_up.nmt_retries;
         // The first cycles prove every node is Operational: only then do TPDOs flow.
         let mut missing = u64::MAX;
-        for _ in 0..3 {
-            match self.rig.run_cycle().await {
-                Ok(r) => missing &= r.missing_feedback,
-                Err(RigError::Bus { source, .. }) => return Err(self.bus_err(Step::Start, source)),
-                Err(RigError::Stalled { waited_ms, .. }) => {
-                    let nodes = (0..self.rig.core.axes().len())
-                        .map(|i| self.node(i))
-                        .collect();
-                    return Err(BringUpError::Silent {
-                        bus: self.bus(),
-                        step: Step::Start,
-                        nodes,
-                        waited_ms,
-                    });
+        let mut retries = 0u8;
+        loop {
+            for _ in 0..3 {
+                match self.rig.run_cycle().await {
+                    Ok(r) => missing &= r.missing_feedback,
+                    Err(RigError::Bus { source, .. }) => {
+                        return Err(self.bus_err(Step::Start, source))
+                    }
+                    Err(RigError::Stalled { waited_ms, .. }) => {
+                        let nodes = (0..self.rig.core.axes().len())
+                            .map(|i| self.node(i))
+                            .collect();
+                        return Err(BringUpError::Silent {
+                            bus: self.bus(),
+                            step: Step::Start,
+                            nodes,
+                            waited_ms,
+                            retries,
+                        });
+                    }
+                    Err(e) => {
+                        return Err(self.mismatch(
+                            0,
+                            Step::Start,
+                            "a first cycle".into(),
+                            e.to_string(),
+                        ))
+                    }
                 }
-                Err(e) => {
-                    return Err(self.mismatch(
-                        0,
-                        Step::Start,
-                        "a first cycle".into(),
-                        e.to_string(),
-                    ))
+                if missing == 0 {
+                    return Ok(());
                 }
             }
-            if missing == 0 {
-                return Ok(());
+            if retries >= max_retries {
+                break;
             }
+            // A node that never answered may have lost its NMT start: send it again (an
+            // Operational node ignores it).
+            retries += 1;
+            self.rig.stats_mut().nmt_retries += 1;
+            for i in (0..self.rig.core.axes().len()).filter(|i| missing & (1 << i) != 0) {
+                let node = self.rig.core.axes()[i].node();
+                self.rig
+                    .core
+                    .master_mut()
+                    .nmt(NmtCommand::Start, Target::Node(node));
+            }
+            let now = self.rig.protocol_now();
+            self.rig.core.handle_timeout(now);
         }
         let i = missing.trailing_zeros() as usize;
+        let cycles = 3 * (u32::from(retries) + 1);
         Err(self.mismatch(
             i,
             Step::Start,
             "cyclic feedback (TPDOs) after NMT start".into(),
-            "none in 3 cycles".into(),
+            format!(
+                "none in {cycles} cycles (NMT start sent {} times)",
+                retries + 1
+            ),
         ))
     }
 }

@@ -142,6 +142,9 @@ pub struct BringUpOptions {
     /// How long a state walk (enable, disable, quick stop, fault reset) may take, ms of
     /// protocol time.
     pub state_timeout_ms: u32,
+    /// How many times reset communication goes again to nodes whose boot-up was not heard,
+    /// and NMT start to nodes whose feedback does not come (a lost command or answer).
+    pub nmt_retries: u8,
 }
 
 impl Default for BringUpOptions {
@@ -151,6 +154,7 @@ impl Default for BringUpOptions {
             boot_timeout_ms: 1000,
             write_position_limits: true,
             state_timeout_ms: 500,
+            nmt_retries: 2,
         }
     }
 }
@@ -200,6 +204,10 @@ fn default_sdo_timeout_ms() -> u32 {
     200
 }
 
+fn default_sdo_retries() -> u8 {
+    2
+}
+
 /// One rig bus: up to [`MAX_AXES`] drives in one mode, cycled together.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -222,6 +230,10 @@ pub struct RigBusConfig {
     /// SDO answer timeout, ms.
     #[serde(default = "default_sdo_timeout_ms")]
     pub sdo_timeout_ms: u32,
+    /// Bring-up: how many times a timed-out SDO transfer is sent again before bring-up
+    /// fails (a lost request or answer; an abort is an answer and is never retried).
+    #[serde(default = "default_sdo_retries")]
+    pub sdo_retries: u8,
     /// Cycle pacing.
     #[serde(default)]
     pub pacing: Pacing,
@@ -251,6 +263,7 @@ impl RigBusConfig {
             layout: PdoLayout::default(),
             heartbeat: HeartbeatConfig::default(),
             sdo_timeout_ms: default_sdo_timeout_ms(),
+            sdo_retries: default_sdo_retries(),
             pacing: Pacing::default(),
             identity: None,
             bring_up: BringUpOptions::default(),

@@ -310,10 +310,12 @@ pub enum BringUpError {
         /// The transport's error.
         source: BusError,
     },
-    /// Nodes that sent no boot-up message after reset communication.
+    /// Nodes that sent no boot-up message after reset communication (or no feedback after
+    /// NMT start).
     #[error(
-        "rig bus `{bus}`, {step}: no boot-up from node(s) {nodes:?} within {waited_ms} ms; \
-         are they powered and on this bus with these ids?"
+        "rig bus `{bus}`, {step}: no boot-up from node(s) {nodes:?} within {waited_ms} ms{}; \
+         are they powered and on this bus with these ids?",
+        after(*.retries)
     )]
     Silent {
         /// The bus.
@@ -322,11 +324,16 @@ pub enum BringUpError {
         step: Step,
         /// The silent nodes.
         nodes: Vec<u8>,
-        /// How long it waited.
+        /// How long it waited (each time).
         waited_ms: u64,
+        /// How many times the command was sent again to the silent nodes before this.
+        retries: u8,
     },
-    /// An SDO transfer failed.
-    #[error("rig bus `{bus}`, node {node}, {step}: SDO {addr}: {failure}")]
+    /// An SDO transfer failed (a timeout only after `retries` more attempts).
+    #[error(
+        "rig bus `{bus}`, node {node}, {step}: SDO {addr}: {failure}{}",
+        after(*.retries)
+    )]
     Sdo {
         /// The bus.
         bus: String,
@@ -338,6 +345,8 @@ pub enum BringUpError {
         addr: ObjectAddr,
         /// Why.
         failure: SdoFailure,
+        /// How many times the transfer was sent again after a timeout before this one.
+        retries: u8,
     },
     /// A drive, or the rig configuration, is not what the drive profile describes.
     #[error(
@@ -394,6 +403,14 @@ impl BringUpError {
             expected: m.expected,
             found: m.found,
         }
+    }
+}
+
+fn after(retries: u8) -> String {
+    match retries {
+        0 => String::new(),
+        1 => " after 1 retry".into(),
+        n => format!(" after {n} retries"),
     }
 }
 

@@ -60,6 +60,7 @@ impl<B: CanBus> Cia402Rig<B> {
             },
             period_us: c.cycle_period_us,
             missing_per_axis: vec![0; c.axes.len()],
+            sdo_retries_per_axis: vec![0; c.axes.len()],
             ..TimingStats::default()
         };
         Cia402Rig {
@@ -106,6 +107,11 @@ impl<B: CanBus> Cia402Rig<B> {
     /// Timing statistics since bring-up.
     pub fn stats(&self) -> &TimingStats {
         &self.stats
+    }
+
+    /// Bring-up counts its SDO retries here.
+    pub(crate) fn stats_mut(&mut self) -> &mut TimingStats {
+        &mut self.stats
     }
 
     /// The frames of one cycle, for a bus-load calculator.

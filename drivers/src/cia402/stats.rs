@@ -1,5 +1,5 @@
 //! Timing statistics of a rig: period jitter, turnaround, feedback latency, deadline
-//! misses and missing feedback, serde-serializable for reports.
+//! misses, missing feedback and bring-up SDO retries, serde-serializable for reports.
 
 use std::time::Duration;
 
@@ -76,6 +76,13 @@ pub struct TimingStats {
     pub bus_errors: u64,
     /// Frames the transport refused for the moment (full transmit queue): lost, counted.
     pub send_failures: u64,
+    /// Bring-up SDO transfers sent again after a timeout (a request or its answer lost).
+    pub sdo_retries: u64,
+    /// The same, per axis.
+    pub sdo_retries_per_axis: Vec<u64>,
+    /// Bring-up NMT commands sent again (reset communication to nodes whose boot-up was
+    /// not heard, start to nodes whose feedback did not come).
+    pub nmt_retries: u64,
 }
 
 #[cfg(test)]

@@ -209,6 +209,44 @@ fn invalid_configurations_name_the_field() {
     assert!(toml_like.contains("\"mode\":\"velocity\""), "{toml_like}");
 }
 
+#[test]
+fn retries_default_to_two_and_a_final_timeout_says_how_many() {
+    let c = config(2, Mode::Position, PdoLayout::Packed);
+    assert_eq!((c.sdo_retries, c.bring_up.nmt_retries), (2, 2));
+    let text = toml::to_string(&c).unwrap();
+    assert!(text.contains("sdo_retries = 2"), "{text}");
+    // A file that does not say takes the default; one that does is obeyed.
+    let without: RigBusConfig = toml::from_str(&text.replace("sdo_retries = 2\n", "")).unwrap();
+    assert_eq!(without.sdo_retries, 2);
+    let none: RigBusConfig =
+        toml::from_str(&text.replace("sdo_retries = 2", "sdo_retries = 0")).unwrap();
+    assert_eq!(none.sdo_retries, 0);
+    let e = |failure, retries| {
+        BringUpError::Sdo {
+            bus: "leader".into(),
+            node: 3,
+            step: Step::DeviceType,
+            addr: tether_canopen::sdo::ObjectAddr::new(0x1000, 0),
+            failure,
+            retries,
+        }
+        .to_string()
+    };
+    let timeout = e(tether_canopen::sdo::SdoFailure::Timeout, 2);
+    for part in [
+        "rig bus `leader`",
+        "node 3",
+        "0x1000",
+        "0x1000:0",
+        "after 2 retries",
+    ] {
+        assert!(timeout.contains(part), "{part}: {timeout}");
+    }
+    assert!(e(tether_canopen::sdo::SdoFailure::Timeout, 1).ends_with("after 1 retry"));
+    let abort = e(tether_canopen::sdo::SdoFailure::ServerAbort(0x0602_0000), 0);
+    assert!(!abort.contains("retr"), "{abort}");
+}
+
 // ---- the core against scripted drives ----
 
 fn sent(core: &mut RigCore) -> Vec<CanMsg> {
