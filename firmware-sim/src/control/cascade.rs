@@ -286,7 +286,9 @@ impl Cascade {
     fn estimate_speed(&mut self, counts: i64) {
         if let Some(last) = self.last_counts {
             let raw = (counts - last) as f32 * self.rad_per_count / self.speed_period_s;
-            self.speed_est_rad_s += self.speed_filter_alpha * (raw - self.speed_est_rad_s);
+            self.speed_est_rad_s = super::flush_subnormal(
+                self.speed_est_rad_s + self.speed_filter_alpha * (raw - self.speed_est_rad_s),
+            );
         }
         self.last_counts = Some(counts);
     }

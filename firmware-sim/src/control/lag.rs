@@ -62,7 +62,7 @@ impl LagCompensator {
 
     /// One sample.
     pub fn update(&mut self, x: f32) -> f32 {
-        let y = self.b0 * x + self.b1 * self.x1 - self.a1 * self.y1;
+        let y = super::flush_subnormal(self.b0 * x + self.b1 * self.x1 - self.a1 * self.y1);
         self.x1 = x;
         self.y1 = y;
         y

@@ -112,13 +112,16 @@ impl Pid {
         let limit = g.output_limit;
 
         // Filtered derivative: d ← d + h/(τ+h)·(raw − d).
-        self.derivative += self.derivative_alpha * (measurement_rate - self.derivative);
+        self.derivative = super::flush_subnormal(
+            self.derivative + self.derivative_alpha * (measurement_rate - self.derivative),
+        );
 
         let unsaturated = g.kp * error + self.integral - g.kd * self.derivative;
         let pushes_further =
             (unsaturated >= limit && error > 0.0) || (unsaturated <= -limit && error < 0.0);
         if !pushes_further {
-            self.integral = (self.integral + self.ki_h * error).clamp(-limit, limit);
+            self.integral =
+                super::flush_subnormal((self.integral + self.ki_h * error).clamp(-limit, limit));
         }
         let out = g.kp * error + self.integral - g.kd * self.derivative;
         let clamped = if out.is_nan() {
