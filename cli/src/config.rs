@@ -3,13 +3,19 @@
 //! the key and what was expected.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use serde::Deserialize;
 use tether_drivers::cia402::{AxisConfig, DriveProfile, Pacing, RigBusConfig, SoftLimits};
+use tether_firmware_sim::sim::config::{PlantDesc, SimRigConfig};
 use tether_hal::axis::{AxisKind, Mode};
 use tether_host::run::LoopPlacement;
-use tether_host::teleop::{DampingSettings, TeleopSettings};
+use tether_host::teleop::{
+    leader_no_load_leg_speed_m_s, DampingSettings, FileTrajectory, LeaderTrajectory,
+    TeleopSettings, TrajectoryErrorKind, TrajectoryLimits,
+};
 use tether_models::plant::Plant;
+use tether_models::stewart::{Geometry, LeaderRig, Workspace};
 
 /// A configuration that could not be used: the rig files' error type, so every file
 /// names its problems the same way (file, key, what was expected).
@@ -85,6 +91,25 @@ pub struct RunSection {
     /// The λ policies to run the experiment with, one run each (fixed and adaptive, to
     /// compare them).
     pub dampings: Vec<DampingSettings>,
+    /// What the leader follows in phase 1 (default: trajectory (80)). A file's trajectory
+    /// must not outlast `phase_duration_s`; phase 1 holds its last sample (the neutral
+    /// pose, at rest) until the phase ends.
+    #[serde(default)]
+    pub trajectory: TrajectorySpec,
+}
+
+/// `run.trajectory` as written in the file.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum TrajectorySpec {
+    /// The paper's eq. 80.
+    #[default]
+    Paper,
+    /// A CSV file (docs/trajectories.md), relative to the config file unless absolute.
+    File {
+        /// The file.
+        path: PathBuf,
+    },
 }
 
 fn default_placement() -> LoopPlacement {
@@ -168,7 +193,92 @@ impl RunConfig {
         let follower = c.load_profile("follower", c.follower.profile.as_deref())?;
         c.leader.drive_profile = leader;
         c.follower.drive_profile = follower;
+        // The controller takes it from its settings (build_model); loaded and checked here,
+        // before anything starts.
+        c.teleop.trajectory = c.load_trajectory()?;
         Ok(c)
+    }
+
+    /// `run.trajectory`: eq. 80, or a file checked against the leader rig named by
+    /// `leader.sim` (its workspace box and leg speeds).
+    fn load_trajectory(&self) -> Result<LeaderTrajectory, ConfigError> {
+        let TrajectorySpec::File { path } = &self.run.trajectory else {
+            return Ok(LeaderTrajectory::Paper);
+        };
+        let bad = |expected: String| ConfigError::Invalid {
+            path: self.origin.clone(),
+            key: "run.trajectory.path".into(),
+            expected,
+        };
+        let file = self.resolve(path);
+        let text = std::fs::read_to_string(&file).map_err(|e| {
+            bad(format!(
+                "a trajectory file: {}: cannot read: {e}",
+                file.display()
+            ))
+        })?;
+        let rig = self.leader_rig()?;
+        let limits = self.trajectory_limits(&rig);
+        match FileTrajectory::parse(&text, &file.display().to_string(), &limits) {
+            Ok(t) if self.run.phase_duration_s < t.duration_s() => Err(ConfigError::Invalid {
+                path: self.origin.clone(),
+                key: "run.phase_duration_s".into(),
+                expected: format!(
+                    "at least the duration of the trajectory {}, {} s (phase 1 must reach its \
+                     last sample, the neutral pose phase 2 starts from), found {}",
+                    file.display(),
+                    t.duration_s(),
+                    self.run.phase_duration_s
+                ),
+            }),
+            Ok(t) => Ok(LeaderTrajectory::File(Arc::new(t))),
+            Err(e) => {
+                let why = match e.kind {
+                    TrajectoryErrorKind::TooFast { .. } => format!(
+                        "; the limit is the slower of leader.max_step per period, {:.4} m/s, and the \
+                         legs' no-load speed at {} V, {:.4} m/s: space the samples further apart",
+                        self.leader.max_step / self.period_s(),
+                        rig.supply_v,
+                        leader_no_load_leg_speed_m_s(&rig)
+                    ),
+                    _ => String::new(),
+                };
+                Err(bad(format!("a valid trajectory file: {e}{why}")))
+            }
+        }
+    }
+
+    /// The leader rig `leader.sim` describes; the error is the one bring-up would give.
+    fn leader_rig(&self) -> Result<LeaderRig, ConfigError> {
+        let bad = |expected: String| ConfigError::Invalid {
+            path: self.origin.clone(),
+            key: "leader.sim".into(),
+            expected,
+        };
+        let sim =
+            SimRigConfig::load(&self.resolve(&self.leader.sim)).map_err(|e| bad(e.to_string()))?;
+        match sim.plant {
+            PlantDesc::Leader(r) => Ok(*r),
+            PlantDesc::Follower(_) => {
+                Err(bad("a leader (Stewart) rig, found a follower rig".into()))
+            }
+        }
+    }
+
+    /// What a leader trajectory must respect on `rig`: its box, and legs no faster than
+    /// the drivers' step clamp per period or the motors' no-load speed allow.
+    fn trajectory_limits(&self, rig: &LeaderRig) -> TrajectoryLimits {
+        TrajectoryLimits {
+            workspace: Workspace::new(&rig.workspace),
+            geometry: Geometry::new(&rig.geometry),
+            max_leg_speed_m_s: (self.leader.max_step / self.period_s())
+                .min(leader_no_load_leg_speed_m_s(rig)),
+        }
+    }
+
+    /// The SYNC period, s.
+    pub fn period_s(&self) -> f64 {
+        self.run.period_us as f64 * 1e-6
     }
 
     /// `profile = "tether-sim"` names a profile shipped with Tether (`profiles/`, built
@@ -290,6 +400,29 @@ mod tests {
                 &format!("profile = \"{leader_profile}\""),
                 1,
             )
+    }
+
+    #[test]
+    fn the_trajectory_is_eq_80_unless_a_file_is_named_relative_to_the_config() {
+        let c = RunConfig::load(&root().join("config/demo.toml")).unwrap();
+        assert_eq!(c.run.trajectory, TrajectorySpec::Paper);
+        assert_eq!(c.teleop.trajectory, LeaderTrajectory::Paper);
+        let text = demo_with("tether-sim")
+            .replace(
+                "pacing = \"lock-step\"",
+                "pacing = \"lock-step\"\ntrajectory = { kind = \"file\", path = \"trajectories/circle.csv\" }",
+            )
+            .replace("phase_duration_s = 5.0", "phase_duration_s = 10.0");
+        let c = RunConfig::parse(&text, &root().join("config/mine.toml")).unwrap();
+        let LeaderTrajectory::File(f) = &c.teleop.trajectory else {
+            panic!("{:?}", c.run.trajectory)
+        };
+        assert!(
+            f.name().ends_with("config/trajectories/circle.csv"),
+            "{}",
+            f.name()
+        );
+        assert_eq!(f.duration_s(), 10.0);
     }
 
     #[test]

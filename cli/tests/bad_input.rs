@@ -226,3 +226,109 @@ fn an_output_folder_that_cannot_be_made_is_bad_input() {
     refused(&out, &s, &["cannot create the output folder", "a-file/out"]);
     assert!(Path::new(&file).is_file());
 }
+
+/// The demo configuration with `run.trajectory` naming `traj.csv`, written with `csv`.
+fn with_trajectory(csv: &str) -> Setup {
+    let s = Setup::new(|c| {
+        c.replace(
+            "pacing = \"lock-step\"",
+            "pacing = \"lock-step\"\ntrajectory = { kind = \"file\", path = \"traj.csv\" }",
+        )
+    });
+    std::fs::write(s.dir.path().join("traj.csv"), csv).expect("write traj.csv");
+    s
+}
+
+const TRAJ_HEADER: &str = "t_s,x_m,y_m,z_m,phi_rad,theta_rad,psi_rad\n";
+
+#[test]
+fn a_trajectory_file_with_a_bad_header_names_file_line_and_column() {
+    let s = with_trajectory(
+        "# leader path\nt_s,x_m,y_m,z_mm,phi_rad,theta_rad,psi_rad\n0,0,0,0,0,0,0\n",
+    );
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "run.toml: key `run.trajectory.path`",
+            "traj.csv: line 2",
+            "header column 4: expected `z_m`",
+            "found `z_mm`",
+        ],
+    );
+}
+
+#[test]
+fn a_trajectory_time_going_back_names_file_line_and_column() {
+    let s = with_trajectory(&format!(
+        "{TRAJ_HEADER}0,0,0,0,0,0,0\n1,0.001,0,0,0,0,0\n0.5,0.001,0,0,0,0,0\n2,0,0,0,0,0,0\n"
+    ));
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "traj.csv: line 4",
+            "column `t_s`",
+            "after the previous sample's 1 s, found 0.5 s",
+        ],
+    );
+}
+
+#[test]
+fn a_trajectory_sample_outside_the_workspace_names_file_line_and_column() {
+    let s = with_trajectory(&format!(
+        "{TRAJ_HEADER}0,0,0,0,0,0,0\n2,0,0,0,0,0,0.3\n4,0,0,0,0,0,0.4\n6,0,0,0,0,0,0\n"
+    ));
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "traj.csv: line 4",
+            "column `psi_rad`",
+            "outside the leader workspace",
+            "found 0.4 rad (22.92°)",
+        ],
+    );
+}
+
+#[test]
+fn a_trajectory_the_config_cannot_use_names_the_key() {
+    // Missing file.
+    let s = Setup::new(|c| {
+        c.replace(
+            "pacing = \"lock-step\"",
+            "pacing = \"lock-step\"\ntrajectory = { kind = \"file\", path = \"none.csv\" }",
+        )
+    });
+    refused(
+        &demo(&s),
+        &s,
+        &["key `run.trajectory.path`", "none.csv", "cannot read"],
+    );
+    // Unknown kind.
+    let s = Setup::new(|c| {
+        c.replace(
+            "pacing = \"lock-step\"",
+            "pacing = \"lock-step\"\ntrajectory = { kind = \"spline\" }",
+        )
+    });
+    refused(&demo(&s), &s, &["run.toml", "unknown variant `spline`"]);
+    // Longer than the phase: phase 2 would not start at neutral.
+    let s = with_trajectory(&format!(
+        "{TRAJ_HEADER}0,0,0,0,0,0,0\n3,0.001,0,0,0,0,0\n6,0,0,0,0,0,0\n"
+    ));
+    refused(
+        &demo(&s),
+        &s,
+        &["key `run.phase_duration_s`", "traj.csv, 6 s", "found 5"],
+    );
+    // Too fast for the legs: the limit and where it comes from.
+    let s = with_trajectory(&format!(
+        "{TRAJ_HEADER}0,0,0,0,0,0,0\n1,0,0,0,0,0,0\n1.1,0.015,0,0,0,0,0\n3,0,0,0,0,0,0\n"
+    ));
+    refused(
+        &demo(&s),
+        &s,
+        &["traj.csv: line 4", "leg", "no-load speed at 24 V"],
+    );
+}

@@ -1,8 +1,8 @@
 //! The integrated teleoperation controller (paper Section IV-D, Fig. 5 and 6), one cycle
 //! at a time, sans I/O: feedback in, set points out.
 //!
-//! **Phase 1, record** (Fig. 6): the leader follows trajectory (80) in its task space
-//! (through its inverse kinematics); the follower's joints follow the leader's *measured*
+//! **Phase 1, record** (Fig. 6): the leader follows trajectory (80), or one read from a
+//! file ([`LeaderTrajectory`]), in its task space (through its inverse kinematics); the follower's joints follow the leader's *measured*
 //! legs through K (eq. 59); the follower's actual task-space pose and twist are recorded.
 //!
 //! **Phase 2, track**: the recording is the desired follower trajectory. Its twist goes
@@ -16,15 +16,24 @@
 //! leader implies (closed-loop inverse kinematics), `δXs + Kc·e·h`, which keeps the
 //! commanded chain on the recorded path while DLS still bounds the speeds near
 //! singularities.
+//!
+//! The leader's workspace box holds whatever the input: a commanded pose outside it (a
+//! recording that asks for more than the box, a trajectory's interpolation) is saturated
+//! per coordinate onto the box, its rate on those coordinates zeroed, and the cycle counted
+//! (`workspace_violations`). In phase 2 a cycle whose corrected command would leave the box
+//! drops the correction (anti-windup: the other coordinates do not chase an error the box
+//! keeps), the correction acts on at most a few millimetres of error, and the leader twist
+//! is scaled so that no leg is commanded much beyond its no-load speed.
 
 use nalgebra::{Matrix3, Rotation3, Vector3, Vector6};
 use serde::Serialize;
 use tether_models::puma::{Damping, DhChain};
-use tether_models::stewart::geometry::pose_rate_from_twist;
-use tether_models::stewart::{paper_trajectory, Geometry, Legs, Pose, Workspace};
+use tether_models::stewart::geometry::{pose_rate_from_twist, twist_from_pose_rate};
+use tether_models::stewart::{Geometry, Legs, Pose, PoseRate, Workspace};
 
 use super::joint_map::JointMap;
 use super::task_map::{task_map, TaskMapError};
+use super::trajectory::LeaderTrajectory;
 
 /// What the controller needs to know about both rigs.
 #[derive(Clone, Debug)]
@@ -46,6 +55,10 @@ pub struct TeleopModel {
     /// apply, one period of interpolation, the same again for the follower), so that the
     /// follower meets each recorded sample on time. 0 disables.
     pub lookahead_cycles: usize,
+    /// What the leader follows in phase 1.
+    pub trajectory: LeaderTrajectory,
+    /// The fastest phase 2 may command a leader leg, m/s (about the legs' no-load speed).
+    pub leader_max_leg_speed_m_s: f64,
 }
 
 /// Measured state of both rigs at one SYNC.
@@ -111,7 +124,7 @@ pub struct Recording {
 /// Which phase a controller runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Phase {
-    /// Leader on trajectory (80), follower through K, follower recorded.
+    /// Leader on its trajectory ((80) or a file), follower through K, follower recorded.
     Record,
     /// Recording as desired follower trajectory through S.
     Track,
@@ -143,7 +156,8 @@ pub struct Teleop {
     cycle: usize,
     leader_pose: Pose,
     recording: Recording,
-    /// Cycles in which the commanded leader pose left the workspace box.
+    /// Cycles in which the commanded leader pose would have left the workspace box (and
+    /// was kept in it).
     pub workspace_violations: u64,
 }
 
@@ -217,10 +231,13 @@ impl Teleop {
         // Leader: the commanded pose and the twist it moves with.
         let leader_twist = match self.phase {
             Phase::Record => {
-                // The command for the next SYNC: where (80) is one period on.
-                let (pose, rate, _) = paper_trajectory(t + self.period_s);
+                // The command for the next SYNC: where the trajectory is one period on.
+                let (mut pose, mut rate) = m.trajectory.sample(t + self.period_s);
+                if clamp_to_box(&m.leader_workspace, &mut pose, &mut rate) {
+                    self.workspace_violations += 1;
+                }
                 self.leader_pose = pose;
-                tether_models::stewart::geometry::twist_from_pose_rate(&pose, &rate)
+                twist_from_pose_rate(&pose, &rate)
             }
             Phase::Track => {
                 // This step moves the commanded leader from recording sample `i` (where the
@@ -259,10 +276,34 @@ impl Teleop {
                     &tool.translation.vector,
                     tool.rotation.to_rotation_matrix().matrix(),
                 );
-                let twist = tm.s * (v_d + e * m.clik_gain_per_s);
-                let rate = pose_rate_from_twist(&self.leader_pose, &twist)
-                    .ok_or(TeleopError::GimbalLock)?;
-                self.leader_pose += rate * self.period_s;
+                // No leg is asked to move faster than it can: a large task error (after a
+                // saturation) or a recording faster than the rig scales the twist down.
+                let bounded = |twist: Vector6<f64>| {
+                    let fastest = legs.leg_speeds(&twist).amax();
+                    if fastest > m.leader_max_leg_speed_m_s {
+                        twist * (m.leader_max_leg_speed_m_s / fastest)
+                    } else {
+                        twist
+                    }
+                };
+                let from = self.leader_pose;
+                let advance = |twist: &Vector6<f64>| {
+                    pose_rate_from_twist(&from, twist)
+                        .map(|rate| (from + rate * self.period_s, rate))
+                        .ok_or(TeleopError::GimbalLock)
+                };
+                let mut twist = bounded(tm.s * (v_d + saturated(e) * m.clik_gain_per_s));
+                let (mut pose, mut rate) = advance(&twist)?;
+                let leaves = !m.leader_workspace.contains(&pose);
+                if leaves {
+                    // Anti-windup: the error the box leaves cannot shrink, so the other
+                    // coordinates do not chase it; this cycle follows the recorded twist.
+                    twist = bounded(tm.s * v_d);
+                    (pose, rate) = advance(&twist)?;
+                }
+                // Saturated, the integration stops at the box's face (no wind-up outside).
+                let clamped = clamp_to_box(&m.leader_workspace, &mut pose, &mut rate);
+                self.leader_pose = pose;
                 rec.lambda = tm.lambda;
                 rec.manipulability = tm.manipulability;
                 if let (Some(x), Some(v)) = (
@@ -272,12 +313,16 @@ impl Teleop {
                     rec.follower_task_desired = (*x).into();
                     rec.follower_twist_desired = (*v).into();
                 }
-                twist
+                if leaves {
+                    self.workspace_violations += 1;
+                }
+                if clamped {
+                    twist_from_pose_rate(&self.leader_pose, &rate)
+                } else {
+                    twist
+                }
             }
         };
-        if !m.leader_workspace.contains(&self.leader_pose) {
-            self.workspace_violations += 1;
-        }
         rec.leader_pose = self.leader_pose.into();
         let legs = Legs::new(&m.leader_geometry, &self.leader_pose);
         let sp = Setpoints {
@@ -311,6 +356,41 @@ impl Teleop {
     }
 }
 
+/// Largest position error the closed-loop correction acts on, m. It corrects drift (the
+/// demo's error stays below 0.14 mm); an error larger than this is one the leader cannot
+/// remove (a recording beyond the box), and acting on all of it would wind up.
+pub const CLIK_MAX_ERROR_M: f64 = 2e-3;
+/// Largest rotation error the correction acts on, rad (the demo's stays below 0.42 mrad).
+pub const CLIK_MAX_ERROR_RAD: f64 = 0.02;
+
+/// The task error with its position and rotation parts each limited in length to
+/// [`CLIK_MAX_ERROR_M`] and [`CLIK_MAX_ERROR_RAD`], direction kept.
+fn saturated(e: Vector6<f64>) -> Vector6<f64> {
+    let scale = |n: f64, max: f64| if n > max { max / n } else { 1.0 };
+    let p = scale(e.fixed_rows::<3>(0).norm(), CLIK_MAX_ERROR_M);
+    let r = scale(e.fixed_rows::<3>(3).norm(), CLIK_MAX_ERROR_RAD);
+    if p == 1.0 && r == 1.0 {
+        return e;
+    }
+    Vector6::new(e[0] * p, e[1] * p, e[2] * p, e[3] * r, e[4] * r, e[5] * r)
+}
+
+/// Saturate `pose` onto the box per coordinate and zero `rate` on every coordinate
+/// saturated; whether any was. A pose inside is left bit for bit as it was.
+fn clamp_to_box(ws: &Workspace, pose: &mut Pose, rate: &mut PoseRate) -> bool {
+    let mut clamped = false;
+    for i in 0..6 {
+        let h = ws.half_widths[i];
+        if !(-h..=h).contains(&pose[i]) {
+            // NaN stays NaN and is caught downstream by the axis' own limits.
+            pose[i] = pose[i].clamp(-h, h);
+            rate[i] = 0.0;
+            clamped = true;
+        }
+    }
+    clamped
+}
+
 /// Task-space error `[p_d − p; log(R_d Rᵀ)]` (position m, rotation vector rad), in the base
 /// frame like the twists.
 pub fn task_error(
@@ -322,4 +402,136 @@ pub fn task_error(
     let dp = xs_d.fixed_rows::<3>(0) - p;
     let dr = Rotation3::from_matrix_unchecked(r_d * r.transpose()).scaled_axis();
     Vector6::new(dp[0], dp[1], dp[2], dr[0], dr[1], dr[2])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::teleop::joint_map::leg_travel;
+    use crate::teleop::setup::{build_model, TeleopSettings};
+    use crate::teleop::trajectory::{FileTrajectory, TrajectoryLimits};
+    use std::sync::Arc;
+    use tether_models::puma::FollowerRig;
+    use tether_models::stewart::LeaderRig;
+
+    const PERIOD_S: f64 = 0.002;
+
+    fn model() -> TeleopModel {
+        build_model(
+            &LeaderRig::paper(),
+            &FollowerRig::standard(),
+            &TeleopSettings::default(),
+        )
+    }
+
+    /// Ideal rigs: every axis is where it was commanded two cycles ago. The leader legs
+    /// each cycle commands, after `cycles` cycles.
+    fn run(teleop: &mut Teleop, cycles: usize) -> Vec<Setpoints> {
+        let rest = teleop.rest_setpoints();
+        let mut sent = vec![rest, rest];
+        for _ in 0..cycles {
+            let s = &sent[sent.len() - 2];
+            let fb = Feedback {
+                leader_legs_m: s.leader_legs_m,
+                leader_leg_speeds_m_s: s.leader_leg_speeds_m_s,
+                follower_q_rad: s.follower_q_rad,
+                follower_qd_rad_s: s.follower_qd_rad_s,
+            };
+            sent.push(teleop.step(&fb).unwrap().0);
+        }
+        sent.split_off(2)
+    }
+
+    #[test]
+    fn a_recording_that_leaves_the_box_never_commands_legs_beyond_the_boxs_travel() {
+        let m = model();
+        let mut record = Teleop::record(m.clone(), PERIOD_S);
+        run(&mut record, 2500);
+        assert_eq!(record.workspace_violations, 0, "eq. 80 lies inside the box");
+        // The recorded follower path drifts 0.1 m sideways: the leader is asked far out
+        // of its box along x.
+        let mut desired = record.into_recording();
+        let n = desired.task.len() as f64;
+        for (k, x) in desired.task.iter_mut().enumerate() {
+            x[0] += 0.1 * k as f64 / n;
+        }
+        let mut track = Teleop::track(m.clone(), desired);
+        let sent = run(&mut track, 2500);
+        let travel = leg_travel(&m.leader_geometry, &m.leader_workspace);
+        for sp in &sent {
+            for i in 0..6 {
+                let l = sp.leader_legs_m[i];
+                assert!(
+                    travel.min_m[i] - 1e-9 <= l && l <= travel.max_m[i] + 1e-9,
+                    "leg {i}: {l} outside {}..{}",
+                    travel.min_m[i],
+                    travel.max_m[i]
+                );
+            }
+        }
+        assert!(
+            track.workspace_violations > 1000,
+            "clamped and counted: {}",
+            track.workspace_violations
+        );
+        // Anti-windup and the speed bound: the legs are never asked for more than the
+        // bound (to 2 %: it is applied at the cycle's starting pose).
+        let fastest = sent
+            .iter()
+            .map(|s| s.leader_leg_speeds_m_s.amax())
+            .fold(0.0, f64::max);
+        eprintln!("fastest leg feed-forward {fastest:.4} m/s");
+        assert!(fastest <= m.leader_max_leg_speed_m_s * 1.02, "{fastest}");
+    }
+
+    #[test]
+    fn the_correction_acts_on_a_bounded_error() {
+        let small = Vector6::new(1e-4, -2e-4, 3e-5, 1e-3, 0.0, -4e-4);
+        assert_eq!(saturated(small), small);
+        let big = Vector6::new(0.03, 0.04, 0.0, 0.0, 0.0, 0.001);
+        let s = saturated(big);
+        assert!((s.fixed_rows::<3>(0).norm() - CLIK_MAX_ERROR_M).abs() < 1e-15);
+        assert!((s[0] / s[1] - 0.75).abs() < 1e-12, "direction kept");
+        assert_eq!(s.fixed_rows::<3>(3), big.fixed_rows::<3>(3));
+    }
+
+    #[test]
+    fn inside_the_box_nothing_is_clamped() {
+        let ws = model().leader_workspace;
+        let mut pose = ws.half_widths * 0.999;
+        let mut rate = PoseRate::repeat(1.0);
+        let (p0, r0) = (pose, rate);
+        assert!(!clamp_to_box(&ws, &mut pose, &mut rate));
+        assert_eq!((pose, rate), (p0, r0));
+        let mut pose = Pose::new(0.03, 0.0, -0.5, 0.0, 0.0, 0.0);
+        assert!(clamp_to_box(&ws, &mut pose, &mut rate));
+        assert_eq!(pose[0], ws.half_widths[0]);
+        assert_eq!(pose[2], -ws.half_widths[2]);
+        assert_eq!(rate, PoseRate::new(0.0, 1.0, 0.0, 1.0, 1.0, 1.0));
+    }
+
+    #[test]
+    fn phase_1_follows_a_file_trajectory() {
+        let mut m = model();
+        let text = "t_s,x_m,y_m,z_m,phi_rad,theta_rad,psi_rad\n0,0,0,0,0,0,0\n1,0.01,0,0,0,0,0.1\n2,0.01,0,0,0,0,0.1\n3,0,0,0,0,0,0\n";
+        let limits = TrajectoryLimits {
+            workspace: m.leader_workspace,
+            geometry: m.leader_geometry,
+            max_leg_speed_m_s: 0.04,
+        };
+        let f = Arc::new(FileTrajectory::parse(text, "t.csv", &limits).unwrap());
+        m.trajectory = LeaderTrajectory::File(f.clone());
+        let mut record = Teleop::record(m.clone(), PERIOD_S);
+        let sent = run(&mut record, 2000);
+        // Cycle k commands the pose one period after its own time.
+        for (k, sp) in sent.iter().enumerate() {
+            let (pose, _) = f.sample(k as f64 * PERIOD_S + PERIOD_S);
+            let legs = Legs::new(&m.leader_geometry, &pose).lengths_m;
+            assert_eq!(sp.leader_legs_m, legs, "cycle {k}");
+        }
+        // After its end the file holds its last pose at rest.
+        let last = sent.last().unwrap();
+        assert_eq!(last.leader_leg_speeds_m_s, Vector6::zeros());
+        assert_eq!(record.workspace_violations, 0);
+    }
 }

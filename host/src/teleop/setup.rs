@@ -6,6 +6,7 @@ use tether_models::stewart::{Geometry, LeaderRig, Legs, Pose, Workspace};
 
 use super::controller::TeleopModel;
 use super::joint_map::{leg_travel, JointMap};
+use super::trajectory::LeaderTrajectory;
 
 /// How λ is chosen, as written in a settings file.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -64,6 +65,10 @@ pub struct TeleopSettings {
     pub clik_gain_per_s: f64,
     /// Lookahead of phase 2 in cycles (the command-to-follower delay).
     pub lookahead_cycles: usize,
+    /// What the leader follows in phase 1. Not read from `[teleop]`: the run
+    /// configuration loads it from `run.trajectory` (default: eq. 80).
+    #[serde(skip)]
+    pub trajectory: LeaderTrajectory,
 }
 
 impl Default for TeleopSettings {
@@ -82,6 +87,7 @@ impl Default for TeleopSettings {
             // Command → leader measured 2 cycles, → follower measured 2 more, minus the one
             // cycle the leader is already commanded ahead (tests/teleop_ideal_axes.rs).
             lookahead_cycles: 3,
+            trajectory: LeaderTrajectory::Paper,
         }
     }
 }
@@ -109,5 +115,19 @@ pub fn build_model(leader: &LeaderRig, follower: &FollowerRig, s: &TeleopSetting
         damping: s.damping.damping(),
         clik_gain_per_s: s.clik_gain_per_s,
         lookahead_cycles: s.lookahead_cycles,
+        trajectory: s.trajectory.clone(),
+        leader_max_leg_speed_m_s: LEG_SPEED_HEADROOM * leader_no_load_leg_speed_m_s(leader),
     }
+}
+
+/// Phase 2 commands leader legs up to this multiple of their no-load speed: a few cycles
+/// above it are absorbed by the drives' lag (the demo's phase 2 starts at 1.01×), a
+/// sustained demand beyond it cannot be followed (a following-error fault).
+pub const LEG_SPEED_HEADROOM: f64 = 1.1;
+
+/// The fastest a leader leg can move: its motor's no-load speed at the supply voltage
+/// (back-EMF equal to the supply), through belt and screw, m/s. 0.0406 m/s on the paper's
+/// rig at 24 V; trajectory (80) needs up to 0.034 m/s.
+pub fn leader_no_load_leg_speed_m_s(leader: &LeaderRig) -> f64 {
+    leader.supply_v / leader.motor.back_emf_v_s_per_rad * leader.leg_m_per_motor_rad()
 }
