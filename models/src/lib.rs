@@ -11,6 +11,7 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 pub mod config;
+pub mod math;
 pub mod motor;
 pub mod plant;
 pub mod puma;

@@ -162,7 +162,7 @@ impl Armature {
         let v_req = if terminal_v.is_nan() { 0.0 } else { terminal_v };
         let applied_v = v_req.clamp(-supply_v, supply_v);
         if dt_s != self.decay_step_s {
-            self.decay = (-dt_s * p.resistance_ohm / p.inductance_h).exp();
+            self.decay = crate::math::exp(-dt_s * p.resistance_ohm / p.inductance_h);
             self.decay_step_s = dt_s;
         }
         let steady_a = (applied_v - p.back_emf_v_s_per_rad * speed_rad_s) / p.resistance_ohm;
@@ -221,7 +221,7 @@ mod tests {
             let mut a = Armature::new(p);
             let st = a.step(12.0, 24.0, 100.0, h);
             let i_inf = (12.0 - p.back_emf_v_s_per_rad * 100.0) / p.resistance_ohm;
-            let want = i_inf * (1.0 - (-h / p.electrical_time_constant_s()).exp());
+            let want = i_inf * (1.0 - crate::math::exp(-h / p.electrical_time_constant_s()));
             assert!((a.current_a() - want).abs() < 1e-12, "h={h}");
             assert!(!st.voltage_clipped);
         }

@@ -47,7 +47,7 @@ pub struct DhLink {
 impl DhLink {
     /// A revolute DH row.
     pub fn new(alpha_rad: f64, a_m: f64, d_m: f64, theta_offset_rad: f64) -> Self {
-        let (mut s, mut c) = alpha_rad.sin_cos();
+        let (mut s, mut c) = crate::math::sin_cos(alpha_rad);
         // Snap the ±90° twists to exact values so zero-pose frames are exact.
         if c.abs() < 1e-15 {
             c = 0.0;
@@ -78,7 +78,7 @@ impl DhLink {
     /// Rotation and translation of `ⁱ⁻¹Aᵢ` for joint value `q_rad`.
     #[inline]
     pub fn transform(&self, q_rad: f64) -> (Matrix3<f64>, Vector3<f64>) {
-        let (st, ct) = (q_rad + self.theta_offset_rad).sin_cos();
+        let (st, ct) = crate::math::sin_cos(q_rad + self.theta_offset_rad);
         let (ca, sa) = (self.cos_alpha, self.sin_alpha);
         let r = Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca);
         let p = Vector3::new(self.a_m * ct, self.a_m * st, self.d_m);

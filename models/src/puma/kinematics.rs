@@ -105,8 +105,8 @@ pub fn task_vector_of(p: &Vector3<f64>, r: &Matrix3<f64>) -> Vector6<f64> {
 /// The matrix E with `ω = E(α, β, γ) · (α̇, β̇, γ̇)` for `R = Rz(γ) Ry(β) Rx(α)`;
 /// singular at β = ±90° (the representation's own singularity, not the arm's).
 pub fn omega_from_rpy_rates(rpy: &Vector3<f64>) -> Matrix3<f64> {
-    let (sb, cb) = rpy.y.sin_cos();
-    let (sg, cg) = rpy.z.sin_cos();
+    let (sb, cb) = crate::math::sin_cos(rpy.y);
+    let (sg, cg) = crate::math::sin_cos(rpy.z);
     Matrix3::new(cg * cb, -sg, 0.0, sg * cb, cg, 0.0, -sb, 0.0, 1.0)
 }
 

@@ -50,14 +50,12 @@ impl Geometry {
                 (c + half_b, c + 60.0 * deg - half_p),
             ];
             for (j, (ab, ap)) in angles.into_iter().enumerate() {
-                base[2 * k + j] = Vector3::new(
-                    p.base_joint_radius_m * ab.cos(),
-                    p.base_joint_radius_m * ab.sin(),
-                    0.0,
-                );
+                let ((sb, cb), (sp, cp)) = (crate::math::sin_cos(ab), crate::math::sin_cos(ap));
+                base[2 * k + j] =
+                    Vector3::new(p.base_joint_radius_m * cb, p.base_joint_radius_m * sb, 0.0);
                 plat[2 * k + j] = Vector3::new(
-                    p.platform_joint_radius_m * ap.cos(),
-                    p.platform_joint_radius_m * ap.sin(),
+                    p.platform_joint_radius_m * cp,
+                    p.platform_joint_radius_m * sp,
                     0.0,
                 );
             }
@@ -77,9 +75,9 @@ impl Geometry {
 
 /// `R = Rz(ψ)·Ry(θ)·Rx(φ)` (paper eq. 2) for `angles = [φ, θ, ψ]`.
 pub fn rotation(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
-    let (sf, cf) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
-    let (sp, cp) = psi.sin_cos();
+    let (sf, cf) = crate::math::sin_cos(phi);
+    let (st, ct) = crate::math::sin_cos(theta);
+    let (sp, cp) = crate::math::sin_cos(psi);
     Matrix3::new(
         cp * ct,
         cp * st * sf - sp * cf,
@@ -101,18 +99,18 @@ pub fn pose_rotation(pose: &Pose) -> Matrix3<f64> {
 /// E with `ω = E·(φ̇, θ̇, ψ̇)`, ω in the base frame. Columns: the x axis after Rz·Ry, the
 /// y axis after Rz, and z. Equal to `R·W` of paper eq. 4.
 pub fn euler_rate_matrix(theta: f64, psi: f64) -> Matrix3<f64> {
-    let (st, ct) = theta.sin_cos();
-    let (sp, cp) = psi.sin_cos();
+    let (st, ct) = crate::math::sin_cos(theta);
+    let (sp, cp) = crate::math::sin_cos(psi);
     Matrix3::new(cp * ct, -sp, 0.0, sp * ct, cp, 0.0, -st, 0.0, 1.0)
 }
 
 /// The inverse of [`euler_rate_matrix`] in closed form; `None` at |θ| = 90° (gimbal lock).
 pub fn euler_rate_matrix_inverse(theta: f64, psi: f64) -> Option<Matrix3<f64>> {
-    let (st, ct) = theta.sin_cos();
+    let (st, ct) = crate::math::sin_cos(theta);
     if ct.abs() < 1e-9 {
         return None;
     }
-    let (sp, cp) = psi.sin_cos();
+    let (sp, cp) = crate::math::sin_cos(psi);
     Some(Matrix3::new(
         cp / ct,
         sp / ct,
@@ -129,8 +127,8 @@ pub fn euler_rate_matrix_inverse(theta: f64, psi: f64) -> Option<Matrix3<f64>> {
 /// `Ė·η̇` for Euler rates `η̇`: the part of the angular acceleration that the Euler-angle
 /// accelerations do not carry (`ω̇ = E·η̈ + Ė·η̇`).
 pub fn euler_rate_bias(theta: f64, psi: f64, rates: &Vector3<f64>) -> Vector3<f64> {
-    let (st, ct) = theta.sin_cos();
-    let (sp, cp) = psi.sin_cos();
+    let (st, ct) = crate::math::sin_cos(theta);
+    let (sp, cp) = crate::math::sin_cos(psi);
     let (dphi, dtheta, dpsi) = (rates[0], rates[1], rates[2]);
     // d/dt of column 1 (cψcθ, sψcθ, −sθ) and column 2 (−sψ, cψ, 0).
     let de1 = Vector3::new(
@@ -177,7 +175,7 @@ mod tests {
     #[test]
     fn euler_rate_matrix_matches_paper_eq4_and_its_inverse() {
         let (f, t, p): (f64, f64, f64) = (0.15, -0.12, 0.3);
-        let (sf, cf) = f.sin_cos();
+        let (sf, cf) = crate::math::sin_cos(f);
         let (st, ct) = f64::sin_cos(t);
         // Paper eq. 4: ω = R · [[1, 0, −sθ], [0, cφ, cθ sφ], [0, −sφ, cθ cφ]] · η̇.
         let w = Matrix3::new(1.0, 0.0, -st, 0.0, cf, ct * sf, 0.0, -sf, ct * cf);

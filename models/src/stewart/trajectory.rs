@@ -11,7 +11,7 @@ pub const PAPER_FREQUENCY_HZ: f64 = 0.2;
 /// (pose, pose rate, pose acceleration); angles in rad, their rates are Euler-angle rates.
 pub fn paper_trajectory(t_s: f64) -> (Pose, PoseRate, PoseRate) {
     let w = 2.0 * std::f64::consts::PI * PAPER_FREQUENCY_HZ;
-    let (s, c) = (w * t_s).sin_cos();
+    let (s, c) = crate::math::sin_cos(w * t_s);
     let d = std::f64::consts::PI / 180.0;
     let amp = Pose::from_fn(|i, _| {
         if i < 3 {
