@@ -76,6 +76,10 @@ pub struct HostSummary {
     pub send_failures: u64,
     /// Real time: SYNC periods skipped because the loop came late.
     pub skipped_cycles: u64,
+    /// Bring-up SDO transfers sent again after a timeout (a frame lost), all axes.
+    pub sdo_retries: u64,
+    /// Bring-up NMT commands sent again (a boot-up or the start's feedback not heard).
+    pub nmt_retries: u64,
     /// Drives lost, as (node, why).
     pub lost: Vec<(u8, String)>,
 }
@@ -93,6 +97,8 @@ impl HostSummary {
             bus_errors: s.bus_errors,
             send_failures: s.send_failures,
             skipped_cycles: s.skipped_cycles,
+            sdo_retries: s.sdo_retries,
+            nmt_retries: s.nmt_retries,
             lost: rig
                 .axis_list()
                 .iter()
