@@ -135,8 +135,9 @@ pub struct DriveFirmware<B: Board> {
     host_lost: bool,
     fault: Option<Fault>,
     // Actual values reach the dictionary every ACTUALS_EVERY ticks, and always right
-    // before the bus can read them (a SYNC samples TPDOs, an SDO request may upload them):
-    // a tick then costs a fraction of the dictionary writes.
+    // before the bus can read them (a SYNC samples TPDOs, an SDO request may upload them,
+    // an event timer or a statusword change sends an event-driven TPDO): a tick then
+    // costs a fraction of the dictionary writes.
     last_measurement: Measurement,
     ticks: u32,
     // The targets, re-read when `commands_stale` (see the module comment).
@@ -259,6 +260,9 @@ impl<B: Board> DriveFirmware<B> {
 
     /// Wake up at or after [`Self::poll_timeout`].
     pub fn handle_timeout(&mut self, now: Instant) {
+        // An event timer may sample a TPDO (status, current): give it the latest actuals.
+        let m = self.last_measurement;
+        self.write_actuals(&m);
         self.node.handle_timeout(now);
         self.process_events(now);
         self.publish_status(now);
