@@ -245,11 +245,11 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::BadInput(e)) => {
-            eprintln!("tether: {e:#}");
+            eprintln!("tether: {}", outcome::describe(&e));
             ExitCode::from(2)
         }
         Err(Failure::Run(e)) => {
-            eprintln!("tether: {e:#}");
+            eprintln!("tether: {}", outcome::describe(&e));
             ExitCode::from(1)
         }
         Err(Failure::Interrupted) => {

@@ -186,7 +186,7 @@ pub fn conclude(
     let mut report = None;
     let mut interrupted = false;
     match host {
-        Err(e) => errors.push(format!("{e:#}")),
+        Err(e) => errors.push(describe(&e)),
         Ok((exec, hosts)) => {
             summary.host = hosts;
             summary.telemetry = exec.telemetry;
@@ -196,7 +196,7 @@ pub fn conclude(
             match exec.result {
                 Ok(r) => report = Some(r),
                 Err(e) if interrupted => drop(e),
-                Err(e) => errors.push(format!("{e:#}")),
+                Err(e) => errors.push(describe(&e)),
             }
         }
     }
@@ -223,7 +223,7 @@ pub fn report_outcome(summary: &Summary, out: &Path) -> Result<(), Failure> {
     let written = summary.write(out);
     let saved = match &written {
         Ok(p) => format!("; see {}", p.display()),
-        Err(e) => format!("; the summary could not be written: {e:#}"),
+        Err(e) => format!("; the summary could not be written: {}", describe(e)),
     };
     match summary.outcome {
         Outcome::Completed => written.map(|_| ()).map_err(Failure::Run),
@@ -240,5 +240,35 @@ pub fn join_error(what: &str, e: tokio::task::JoinError) -> String {
     match e.try_into_panic() {
         Ok(p) => format!("{what} panicked: {}", panic_message(p.as_ref())),
         Err(e) => format!("{what} was cancelled: {e}"),
+    }
+}
+
+/// An error and its causes on one line, `a: b: c`, leaving out a cause whose text the
+/// message already holds (many of our errors print their source themselves; anyhow's
+/// `{:#}` would then say it twice).
+pub fn describe(e: &anyhow::Error) -> String {
+    let mut out = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !out.contains(&c) {
+            out.push_str(": ");
+            out.push_str(&c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod describe_tests {
+    use super::describe;
+
+    #[test]
+    fn a_cause_is_said_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let inner = anyhow::Error::new(io).context("x.toml: cannot read: No such file");
+        assert_eq!(describe(&inner), "x.toml: cannot read: No such file");
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let plain = anyhow::Error::new(io).context("x.toml: cannot read");
+        assert_eq!(describe(&plain), "x.toml: cannot read: No such file");
     }
 }
