@@ -13,7 +13,7 @@ N="${1:-1000000}"
 shift || true
 TARGET_DIR="${CARGO_TARGET_DIR:-/work/target-fuzz}"
 ALL=(frame sdo_server drive_firmware pdo_mapping nmt emcy heartbeat_sync
-     config_sim_rig config_plant config_rig_bus sdo_client)
+     config_sim_rig config_plant config_rig_bus sdo_client trajectory_file)
 TARGETS=("${@:-${ALL[@]}}")
 mkdir -p logs
 cargo +nightly fuzz build -s none --target-dir "$TARGET_DIR" >/dev/null 2>&1
