@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use tether_models::stewart::trajectory::PAPER_FREQUENCY_HZ;
 
 use serde::Deserialize;
 use tether_drivers::cia402::{AxisConfig, DriveProfile, Pacing, RigBusConfig, SoftLimits};
@@ -168,6 +169,21 @@ impl RunConfig {
                 "run.phase_duration_s",
                 format!(
                     "a duration > 1 s (metrics skip the first second), found {}",
+                    c.run.phase_duration_s
+                ),
+            ));
+        }
+        // Phase 2 starts the leader at neutral: with (80), phase 1 ends there only after
+        // whole periods (5 s at 0.2 Hz); otherwise phase 2's first step is a jump larger
+        // than max_step, refused mid-run with drives enabled. Refused here instead.
+        let periods = c.run.phase_duration_s * PAPER_FREQUENCY_HZ;
+        if c.run.trajectory == TrajectorySpec::Paper && (periods - periods.round()).abs() > 1e-9 {
+            return Err(bad(
+                "run.phase_duration_s",
+                format!(
+                    "whole periods of trajectory (80) ({} s each) so that phase 1 ends at the \
+                     neutral pose phase 2 starts from, found {}",
+                    1.0 / PAPER_FREQUENCY_HZ,
                     c.run.phase_duration_s
                 ),
             ));

@@ -65,6 +65,17 @@ fn out_of_range_numbers_name_the_key_and_the_range() {
     refused(&demo(&s), &s, &["run.toml", "leader.max_step", "found -1"]);
     let s = Setup::new(|c| c.replace("phase_duration_s = 5.0", "phase_duration_s = 0.5"));
     refused(&demo(&s), &s, &["run.phase_duration_s", "> 1 s"]);
+    // With (80), phase 1 must end at the neutral pose phase 2 starts from.
+    let s = Setup::new(|c| c.replace("phase_duration_s = 5.0", "phase_duration_s = 7.0"));
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "run.phase_duration_s",
+            "whole periods of trajectory (80)",
+            "found 7",
+        ],
+    );
 }
 
 #[test]

@@ -129,10 +129,9 @@ fn sigterm_leaves_complete_outputs_and_exit_130() {
 #[test]
 fn a_fault_stop_is_exit_1_naming_bus_and_node_with_outputs_flushed() {
     // Leader node 3 stops answering 1 s into phase 1 (sim file `[faults]`).
-    let s = Setup::new(|c| c.replace("phase_duration_s = 5.0", "phase_duration_s = 2.0"))
-        .with_leader_sim(|t| {
-            t.replace("[faults]", "[faults]\nsilent = [{ node = 3, at_s = 1.0 }]")
-        });
+    let s = Setup::new(|c| c.to_string()).with_leader_sim(|t| {
+        t.replace("[faults]", "[faults]\nsilent = [{ node = 3, at_s = 1.0 }]")
+    });
     let out = run_tether(&s.demo_args());
     let err = String::from_utf8_lossy(&out.stderr);
     eprintln!("{}", err.trim());
@@ -157,7 +156,7 @@ fn a_fault_stop_is_exit_1_naming_bus_and_node_with_outputs_flushed() {
 
 #[test]
 fn a_panicking_simulator_is_exit_1_with_outputs_flushed() {
-    let s = Setup::new(|c| c.replace("phase_duration_s = 5.0", "phase_duration_s = 2.0"));
+    let s = Setup::new(|c| c.to_string());
     let mut args = s.demo_args();
     args.extend(["--inject-panic", "leader-sim@0.5"]);
     let out = run_tether(&args);
