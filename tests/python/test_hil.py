@@ -202,8 +202,8 @@ def realtime_possible():
     if mode == "native" or accel == "kvm":
         return True, ""
     return False, (f"real time needs native vcan, a KVM guest or real buses (here: mode {mode}, "
-                   f"accelerator {accel or '?'}): the TCG VM simulates ~1.8 rig-seconds per "
-                   "second, two rigs need 2 plus the host")
+                   f"accelerator {accel or '?'}): the TCG VM runs both rigs at ~1.1x real "
+                   "time on its one vCPU, which the host, candump and canbusload would share")
 
 
 def test_realtime_run_tracks_within_target_and_budget(tmp_path):

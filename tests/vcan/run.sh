@@ -20,7 +20,12 @@ USE=${TETHER_VCAN_USE:-auto}
 MEM=${TETHER_VCAN_MEM:-3072}
 # 1 vCPU: with 2, MTTCG's cross-vCPU wake-ups made frame round trips ~10x slower here.
 SMP=${TETHER_VCAN_SMP:-1}
-CPU=${TETHER_VCAN_QEMU_CPU:-max}
+# No AVX, AVX2, AVX-512 or FMA in the guest CPU: glibc then picks its SSE2 string and math
+# routines, which TCG runs about twice as fast as the AVX ones (the simulator's memcpy-heavy
+# steps): both rigs went from 0.4x to 1.1x real time in the VM (rtf bench). The drive
+# simulation's own arithmetic uses neither (baseline x86-64, libm crate), so its results are
+# the same bits as on the host.
+CPU=${TETHER_VCAN_QEMU_CPU:-max,-avx,-avx2,-avx512f,-fma}
 # tcg (software emulation, ~25x slower floating point) unless asked for kvm: on our
 # machines /dev/kvm opens but the guest kernel dies of "emulation failure" at boot, so
 # auto means tcg. The guest sees TETHER_VCAN_ACCEL.
@@ -337,7 +342,7 @@ run_vm() {
 	*) die "TETHER_VCAN_ACCEL=$ACCEL: expected auto, kvm or tcg" ;;
 	esac
 	local cpu=$CPU
-	if [ "$ACCEL" = kvm ] && [ "$CPU" = max ]; then cpu=host; fi
+	if [ "$ACCEL" = kvm ] && [ "${CPU%%,*}" = max ]; then cpu=host; fi
 	msg "qemu accelerator: $ACCEL"
 	local t0 t1 rc qrc boot_s run_s
 	# passthrough keeps the guest's file ownership, which only root may set; "none" ignores it.
