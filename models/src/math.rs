@@ -19,6 +19,18 @@ pub fn exp(x: f64) -> f64 {
     libm::exp(x)
 }
 
+/// A subnormal state (below 2.2e-308) flushed to zero. A velocity or current decaying toward
+/// zero while an axis holds still reaches subnormals after a few seconds of 10 kHz steps,
+/// and x86 computes with them ~100× slower: the plants flush their states each step.
+#[inline]
+pub fn flush_subnormal(x: f64) -> f64 {
+    if x.abs() < f64::MIN_POSITIVE {
+        0.0
+    } else {
+        x
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -33,5 +45,13 @@ mod tests {
             let e = exp(x / 100.0);
             assert!((e - (x / 100.0).exp()).abs() <= 2.0 * f64::EPSILON * e);
         }
+    }
+
+    #[test]
+    fn only_subnormals_flush() {
+        assert_eq!(flush_subnormal(f64::MIN_POSITIVE / 4.0), 0.0);
+        assert_eq!(flush_subnormal(-f64::MIN_POSITIVE), -f64::MIN_POSITIVE);
+        assert_eq!(flush_subnormal(1e-300), 1e-300);
+        assert!(flush_subnormal(f64::NAN).is_nan());
     }
 }

@@ -166,7 +166,8 @@ impl Armature {
             self.decay_step_s = dt_s;
         }
         let steady_a = (applied_v - p.back_emf_v_s_per_rad * speed_rad_s) / p.resistance_ohm;
-        self.current_a = steady_a + (self.current_a - steady_a) * self.decay;
+        self.current_a =
+            crate::math::flush_subnormal(steady_a + (self.current_a - steady_a) * self.decay);
         ArmatureStep {
             applied_v,
             voltage_clipped: applied_v != v_req,

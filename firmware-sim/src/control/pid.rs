@@ -88,9 +88,10 @@ impl Pid {
     /// One sample: returns the clamped output for `setpoint` and `measurement`; the
     /// derivative is taken of the measurement by differencing.
     pub fn update(&mut self, setpoint: f32, measurement: f32) -> f32 {
+        // A stage without derivative gain (every PI stage) needs no rate: skip its division.
         let rate = match self.last_measurement {
-            Some(last) => (measurement - last) / self.period_s,
-            None => 0.0,
+            Some(last) if self.gains.kd != 0.0 => (measurement - last) / self.period_s,
+            _ => 0.0,
         };
         self.last_measurement = Some(measurement);
         self.update_error(setpoint - measurement, rate)
@@ -111,19 +112,25 @@ impl Pid {
         let g = &self.gains;
         let limit = g.output_limit;
 
-        // Filtered derivative: d ← d + h/(τ+h)·(raw − d).
-        self.derivative = super::flush_subnormal(
-            self.derivative + self.derivative_alpha * (measurement_rate - self.derivative),
-        );
+        // Filtered derivative: d ← d + h/(τ+h)·(raw − d). Only with a derivative gain: a
+        // gain set later starts the filter from rest.
+        let d_term = if g.kd != 0.0 {
+            self.derivative = super::flush_subnormal(
+                self.derivative + self.derivative_alpha * (measurement_rate - self.derivative),
+            );
+            g.kd * self.derivative
+        } else {
+            0.0
+        };
 
-        let unsaturated = g.kp * error + self.integral - g.kd * self.derivative;
+        let unsaturated = g.kp * error + self.integral - d_term;
         let pushes_further =
             (unsaturated >= limit && error > 0.0) || (unsaturated <= -limit && error < 0.0);
         if !pushes_further {
             self.integral =
                 super::flush_subnormal((self.integral + self.ki_h * error).clamp(-limit, limit));
         }
-        let out = g.kp * error + self.integral - g.kd * self.derivative;
+        let out = g.kp * error + self.integral - d_term;
         let clamped = if out.is_nan() {
             0.0
         } else {

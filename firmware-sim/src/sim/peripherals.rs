@@ -148,7 +148,9 @@ impl SimCurrentSense {
 
     /// Latch the plant's armature current.
     pub fn set_current_a(&mut self, current_a: f64) {
-        self.value_a = current_a as f32;
+        // A current decaying toward zero (an axis without gravity load at rest) is a normal
+        // f64 long after it is an f32 subnormal, which would slow every reading ~100x.
+        self.value_a = crate::control::flush_subnormal(current_a as f32);
     }
 
     // xorshift64*: tiny, deterministic, good enough for sensor noise.

@@ -309,6 +309,7 @@ impl Plant for FollowerPlant {
         }
         if let Some(dqd) = crate::spd6::solve_spd6(&a, &rhs) {
             self.qd += dqd;
+            self.qd.apply(|v| *v = crate::math::flush_subnormal(*v));
         }
         self.q += self.qd * h;
         // Stops use M at the step's start configuration (the impact is instantaneous).

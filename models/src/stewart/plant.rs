@@ -274,6 +274,7 @@ impl LeaderMechanics {
                 self.rate = v0 + (a1 + (a2 + a3) * 2.0 + a4) * (dt_s / 6.0);
             }
         }
+        self.rate.apply(|v| *v = crate::math::flush_subnormal(*v));
         self.refresh();
         if self.locked != 0 {
             self.hold_locked_legs();
