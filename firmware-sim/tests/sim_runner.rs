@@ -2,36 +2,23 @@
 //! determinism, the SYNC period from 0x1006 (and its fallback and absence), frame drops,
 //! real time on tokio's clock.
 
+mod support;
+
 use std::time::Duration as StdDuration;
 
 use tether_canopen::master::{Master, MasterEvent};
 use tether_canopen::nmt::{NmtCommand, Target};
 use tether_canopen::sdo::{ObjectAddr, SdoClientEvent};
-use tether_canopen::NodeId;
 use tether_drivers::{CanAnyFrame, CanBus, Clock, ManualClock, VirtualBus, VirtualEndpoint};
 use tether_firmware_sim::sim::config::{BuiltRig, RigKind, SimRigConfig};
 use tether_firmware_sim::sim::inprocess;
-use tether_firmware_sim::sim::rig::SimRig;
 use tether_firmware_sim::sim::runner::{self, Mode, RunOptions, SimError, SimReport};
 use tether_hal::can::{standard_raw, Frame};
 use tether_hal::time::Duration;
 use tether_hal::Instant;
 use tether_models::stewart::LeaderPlant;
 
-fn leader() -> SimRig<LeaderPlant> {
-    match SimRigConfig::builtin(RigKind::Leader)
-        .unwrap()
-        .build()
-        .unwrap()
-    {
-        BuiltRig::Leader(r) => r,
-        BuiltRig::Follower(_) => unreachable!(),
-    }
-}
-
-fn node(id: u8) -> NodeId {
-    NodeId::new(id).unwrap()
-}
+use support::{leader, node};
 
 fn raw_id(f: &CanAnyFrame) -> u16 {
     standard_raw(f.id()).expect("standard ids only")
