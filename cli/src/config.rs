@@ -138,9 +138,25 @@ pub struct RunConfig {
 impl RunConfig {
     /// Load and check a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.to_path_buf(),
-            source,
+        let text = std::fs::read_to_string(path).map_err(|source| {
+            // The default `config/demo.toml` is relative: say where it was looked for.
+            let source = match std::env::current_dir() {
+                Ok(cwd) if path.is_relative() && source.kind() == std::io::ErrorKind::NotFound => {
+                    std::io::Error::new(
+                        source.kind(),
+                        format!(
+                            "{source} (looked for in {}: run from the repository root or pass \
+                             --config FILE)",
+                            cwd.display()
+                        ),
+                    )
+                }
+                _ => source,
+            };
+            ConfigError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
         })?;
         Self::parse(&text, path)
     }
