@@ -8,38 +8,9 @@ use tether_host::run::{AxisCurrents, Observer, Overrun, OverrunPolicy};
 use tether_host::telemetry::{RecordError, RecordStats, Recorder};
 use tether_host::teleop::{CycleRecord, Feedback, Phase, Setpoints};
 
-/// One cycle's telemetry as numbers; the recorder's thread formats it ([`Self::format`]).
-#[derive(Clone, Copy, Debug)]
-struct Row {
-    phase: u8,
-    t_s: f64,
-    // Per leg: command m, measured m, measured m/s, current A.
-    leader: [[f64; 4]; 6],
-    // Per joint: command rad, measured rad, measured rad/s, current A.
-    follower: [[f64; 4]; 6],
-    // Per task-space axis: desired, actual.
-    twist: [[f64; 2]; 6],
-    lambda: f64,
-    manipulability_m3: f64,
-}
-
-impl Row {
-    fn format(&self, s: &mut String) {
-        use std::fmt::Write as _;
-        let _ = write!(s, "{},{:.6}", self.phase, self.t_s);
-        for [cmd, x, v, i] in self.leader.iter().chain(&self.follower) {
-            let _ = write!(s, ",{cmd:.9},{x:.9},{v:.9},{i:.5}");
-        }
-        for [d, a] in &self.twist {
-            let _ = write!(s, ",{d:.9},{a:.9}");
-        }
-        let _ = write!(s, ",{:.6},{:.6}", self.lambda, self.manipulability_m3);
-    }
-}
-
 /// Writes one CSV row per cycle and drives the progress bar.
 pub struct TelemetryObserver {
-    recorder: Recorder<Row>,
+    recorder: Recorder,
     progress: ProgressBar,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     overrun: OverrunPolicy,
@@ -82,7 +53,7 @@ impl TelemetryObserver {
         show_progress: bool,
         overrun: OverrunPolicy,
     ) -> Result<Self, RecordError> {
-        let recorder = Recorder::with_format(path, &[header()], 1 << 16, Row::format)?;
+        let recorder = Recorder::create(path, &[header()], 1 << 16)?;
         let progress = if show_progress {
             let pb = ProgressBar::new(total_cycles);
             pb.set_style(
@@ -125,31 +96,43 @@ impl Observer for TelemetryObserver {
         rec: &CycleRecord,
         i: &AxisCurrents,
     ) {
-        self.recorder.record(Row {
-            phase: if phase == Phase::Record { 1 } else { 2 },
-            t_s: rec.t_s,
-            leader: core::array::from_fn(|k| {
-                [
-                    sp.leader_legs_m[k],
-                    fb.leader_legs_m[k],
-                    fb.leader_leg_speeds_m_s[k],
-                    i.leader_a[k],
-                ]
-            }),
-            follower: core::array::from_fn(|k| {
-                [
-                    sp.follower_q_rad[k],
-                    fb.follower_q_rad[k],
-                    fb.follower_qd_rad_s[k],
-                    i.follower_a[k],
-                ]
-            }),
-            twist: core::array::from_fn(|k| {
-                [rec.follower_twist_desired[k], rec.follower_twist_actual[k]]
-            }),
-            lambda: rec.lambda,
-            manipulability_m3: rec.manipulability,
-        });
+        use std::fmt::Write as _;
+        let mut s = String::with_capacity(1024);
+        let _ = write!(
+            s,
+            "{},{:.6}",
+            if phase == Phase::Record { 1 } else { 2 },
+            rec.t_s
+        );
+        for k in 0..6 {
+            let _ = write!(
+                s,
+                ",{:.9},{:.9},{:.9},{:.5}",
+                sp.leader_legs_m[k],
+                fb.leader_legs_m[k],
+                fb.leader_leg_speeds_m_s[k],
+                i.leader_a[k]
+            );
+        }
+        for k in 0..6 {
+            let _ = write!(
+                s,
+                ",{:.9},{:.9},{:.9},{:.5}",
+                sp.follower_q_rad[k],
+                fb.follower_q_rad[k],
+                fb.follower_qd_rad_s[k],
+                i.follower_a[k]
+            );
+        }
+        for k in 0..6 {
+            let _ = write!(
+                s,
+                ",{:.9},{:.9}",
+                rec.follower_twist_desired[k], rec.follower_twist_actual[k]
+            );
+        }
+        let _ = write!(s, ",{:.6},{:.6}", rec.lambda, rec.manipulability);
+        self.recorder.record(s);
         self.progress.inc(1);
         if self.progress.position().is_multiple_of(500) {
             self.progress.set_message(match phase {

@@ -12,7 +12,7 @@ use tether_firmware_sim::sim::config::FaultPlan;
 use tether_firmware_sim::sim::rig::{RigStats, SimRig};
 use tether_firmware_sim::sim::runner::{self, Mode as SimMode, RunOptions, RunnerStats};
 use tether_hal::Instant;
-use tether_host::telemetry::{CandumpRow, RecordStats, Recorder};
+use tether_host::telemetry::{candump_line, RecordStats, Recorder};
 use tether_models::plant::Plant;
 
 use crate::outcome::{join_error, SimSummary};
@@ -129,7 +129,7 @@ pub fn spawn_sim<P: Plant + Send + 'static>(
     })
 }
 
-fn log_frame(rec: &mut Recorder<CandumpRow>, iface: &'static str, rx: &tether_drivers::Received) {
+fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
     use tether_hal::can::Frame as _;
     let f = &rx.frame;
     let id = match f.id() {
@@ -137,8 +137,7 @@ fn log_frame(rec: &mut Recorder<CandumpRow>, iface: &'static str, rx: &tether_dr
         tether_hal::can::Id::Extended(e) => e.as_raw(),
     };
     let fd = matches!(f, tether_drivers::CanAnyFrame::Fd(_)).then_some(0);
-    // Formatted into its candump line on the recorder's thread.
-    rec.record(CandumpRow::new(
+    rec.record(candump_line(
         rx.timestamp.as_secs_f64(),
         iface,
         id,
@@ -157,8 +156,7 @@ pub fn spawn_logger(
     path: &Path,
     stop: tokio::sync::watch::Receiver<bool>,
 ) -> anyhow::Result<tokio::task::JoinHandle<Result<RecordStats, String>>> {
-    let mut rec = Recorder::with_format(path, &[], 1 << 18, CandumpRow::format)
-        .map_err(|e| anyhow!("{e}"))?;
+    let mut rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
     Ok(tokio::spawn(async move {
         loop {
             match endpoint.try_recv() {

@@ -6,11 +6,7 @@
 //! flushes on every exit path: an explicit `finish`, and `Drop` (which also runs while a
 //! panic unwinds the control thread).
 //!
-//! A recorder takes rows of any type and a function that formats one row into its line;
-//! the writer thread formats (a telemetry row is 62 fixed-precision floats, ~10 µs of the
-//! control thread's time per cycle otherwise). [`Recorder::create`] takes ready lines.
-//!
-//! Rows travel in batches of [`BATCH_LINES`]: one queue message (and at most one wake-up
+//! Lines travel in batches of [`BATCH_LINES`]: one queue message (and at most one wake-up
 //! of the writer) per batch, not per line. Per line, a lock-step demo spent most of its
 //! wall time in futex wake-ups between the control thread and the writers (41 514 futex
 //! calls, 0.68 s of a 1.0 s run). A batch still being filled is sent by `flush` and
@@ -46,49 +42,28 @@ pub struct RecordStats {
 /// Lines per queue message.
 pub const BATCH_LINES: usize = 256;
 
-enum Msg<T> {
-    /// Rows, each one line.
-    Rows(Vec<T>),
+enum Msg {
+    /// Newline-terminated lines, and how many.
+    Lines(String, u64),
     Flush,
 }
 
-/// Formats one row into its line (without the newline).
-pub type FormatRow<T> = fn(&T, &mut String);
-
-/// A line-oriented file written by a background thread, one line per row of type `T`.
-pub struct Recorder<T: Send + 'static = String> {
+/// A line-oriented file written by a background thread.
+pub struct Recorder {
     path: PathBuf,
-    tx: Option<SyncSender<Msg<T>>>,
+    tx: Option<SyncSender<Msg>>,
     writer: Option<JoinHandle<Result<u64, io::Error>>>,
-    // The batch being filled.
-    batch: Vec<T>,
+    // The batch being filled, and its line count.
+    batch: String,
+    batch_lines: u64,
     dropped: u64,
     result: Option<Result<RecordStats, RecordError>>,
 }
 
-// `&String`, not `&str`: it is the `FormatRow<String>` of ready lines.
-#[allow(clippy::ptr_arg)]
-fn line_as_is(line: &String, out: &mut String) {
-    out.push_str(line);
-}
-
-impl Recorder<String> {
+impl Recorder {
     /// Create (truncate) `path`, write `header` lines if any, and start the writer with a
-    /// queue of `capacity` lines (rounded up to whole batches); rows are ready lines.
+    /// queue of `capacity` lines (rounded up to whole batches).
     pub fn create(path: &Path, header: &[String], capacity: usize) -> Result<Self, RecordError> {
-        Recorder::with_format(path, header, capacity, line_as_is)
-    }
-}
-
-impl<T: Send + 'static> Recorder<T> {
-    /// [`Recorder::create`] for rows of type `T`, which `format` turns into lines on the
-    /// writer thread.
-    pub fn with_format(
-        path: &Path,
-        header: &[String],
-        capacity: usize,
-        format: FormatRow<T>,
-    ) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|source| RecordError {
             path: path.to_path_buf(),
             source,
@@ -100,22 +75,16 @@ impl<T: Send + 'static> Recorder<T> {
                 source,
             })?;
         }
-        let (tx, rx) = sync_channel::<Msg<T>>(capacity.div_ceil(BATCH_LINES).max(1));
+        let (tx, rx) = sync_channel::<Msg>(capacity.div_ceil(BATCH_LINES).max(1));
         let writer = std::thread::Builder::new()
             .name("tether-recorder".into())
             .spawn(move || -> Result<u64, io::Error> {
                 let mut written = 0u64;
-                let mut text = String::new();
                 for msg in rx {
                     match msg {
-                        Msg::Rows(rows) => {
-                            text.clear();
-                            for row in &rows {
-                                format(row, &mut text);
-                                text.push('\n');
-                            }
-                            out.write_all(text.as_bytes())?;
-                            written += rows.len() as u64;
+                        Msg::Lines(lines, n) => {
+                            out.write_all(lines.as_bytes())?;
+                            written += n;
                         }
                         Msg::Flush => out.flush()?,
                     }
@@ -131,37 +100,41 @@ impl<T: Send + 'static> Recorder<T> {
             path: path.to_path_buf(),
             tx: Some(tx),
             writer: Some(writer),
-            batch: Vec::new(),
+            batch: String::new(),
+            batch_lines: 0,
             dropped: 0,
             result: None,
         })
     }
 
-    /// Queue one row. Never blocks; a full queue drops the batch and counts its rows.
-    pub fn record(&mut self, row: T) {
+    /// Queue one line (without its newline). Never blocks; a full queue drops the batch
+    /// and counts its lines.
+    pub fn record(&mut self, line: String) {
         if self.tx.is_none() {
             self.dropped += 1;
             return;
         }
         if self.batch.is_empty() {
-            self.batch.reserve(BATCH_LINES);
+            self.batch.reserve(BATCH_LINES * (line.len() + 1));
         }
-        self.batch.push(row);
-        if self.batch.len() >= BATCH_LINES {
+        self.batch.push_str(&line);
+        self.batch.push('\n');
+        self.batch_lines += 1;
+        if self.batch_lines >= BATCH_LINES as u64 {
             self.send_batch();
         }
     }
 
     fn send_batch(&mut self) {
-        if self.batch.is_empty() {
+        if self.batch_lines == 0 {
             return;
         }
-        let rows = std::mem::take(&mut self.batch);
-        let n = rows.len() as u64;
+        let lines = std::mem::take(&mut self.batch);
+        let n = std::mem::take(&mut self.batch_lines);
         let sent = self
             .tx
             .as_ref()
-            .is_some_and(|tx| match tx.try_send(Msg::Rows(rows)) {
+            .is_some_and(|tx| match tx.try_send(Msg::Lines(lines, n)) {
                 Ok(()) => true,
                 Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => false,
             });
@@ -192,9 +165,9 @@ impl<T: Send + 'static> Recorder<T> {
         }
         // The last batch may wait for room: the writer is draining, and nothing is lost.
         if let Some(tx) = &self.tx {
-            let rows = std::mem::take(&mut self.batch);
-            let n = rows.len() as u64;
-            if n > 0 && tx.send(Msg::Rows(rows)).is_err() {
+            let lines = std::mem::take(&mut self.batch);
+            let n = std::mem::take(&mut self.batch_lines);
+            if n > 0 && tx.send(Msg::Lines(lines, n)).is_err() {
                 self.dropped += n;
             }
         }
@@ -232,7 +205,7 @@ fn clone_result(
     }
 }
 
-impl<T: Send + 'static> Drop for Recorder<T> {
+impl Drop for Recorder {
     fn drop(&mut self) {
         // Flush on every exit path, including a panic unwinding the control thread.
         let _ = self.finish();
@@ -251,22 +224,8 @@ pub fn candump_line(
     data: &[u8],
     fd_flags: Option<u8>,
 ) -> String {
-    let mut s = String::with_capacity(40 + 2 * data.len());
-    write_candump_line(&mut s, time_s, iface, id, extended, data, fd_flags);
-    s
-}
-
-/// [`candump_line`] appended to `s`.
-pub fn write_candump_line(
-    s: &mut String,
-    time_s: f64,
-    iface: &str,
-    id: u32,
-    extended: bool,
-    data: &[u8],
-    fd_flags: Option<u8>,
-) {
     use std::fmt::Write as _;
+    let mut s = String::with_capacity(40 + 2 * data.len());
     let micros = (time_s.max(0.0) * 1e6).round() as u64;
     let _ = write!(
         s,
@@ -292,65 +251,7 @@ pub fn write_candump_line(
         s.push(char::from(HEX[usize::from(b >> 4)]));
         s.push(char::from(HEX[usize::from(b & 0xF)]));
     }
-}
-
-/// One frame of a bus log, as the control side has it; [`CandumpRow::format`] (on the
-/// writer thread) makes it a `candump -l` line.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CandumpRow {
-    /// Receive time, s.
-    pub time_s: f64,
-    /// Interface name in the log.
-    pub iface: &'static str,
-    /// Identifier (11 or 29 bits).
-    pub id: u32,
-    /// Whether the identifier is 29-bit.
-    pub extended: bool,
-    /// Payload length, bytes (≤ 64).
-    pub len: u8,
-    /// Payload; the first `len` bytes count.
-    pub data: [u8; 64],
-    /// CAN FD flags nibble; `None` for a classic frame.
-    pub fd_flags: Option<u8>,
-}
-
-impl CandumpRow {
-    /// The row of a frame; a payload over 64 bytes is cut (no CAN frame has one).
-    pub fn new(
-        time_s: f64,
-        iface: &'static str,
-        id: u32,
-        extended: bool,
-        payload: &[u8],
-        fd_flags: Option<u8>,
-    ) -> Self {
-        let len = payload.len().min(64);
-        let mut data = [0u8; 64];
-        data[..len].copy_from_slice(&payload[..len]);
-        CandumpRow {
-            time_s,
-            iface,
-            id,
-            extended,
-            len: len as u8,
-            data,
-            fd_flags,
-        }
-    }
-
-    /// A [`FormatRow`] for [`Recorder::with_format`].
-    pub fn format(&self, out: &mut String) {
-        let data = &self.data[..usize::from(self.len)];
-        write_candump_line(
-            out,
-            self.time_s,
-            self.iface,
-            self.id,
-            self.extended,
-            data,
-            self.fd_flags,
-        );
-    }
+    s
 }
 
 #[cfg(test)]
@@ -402,40 +303,6 @@ mod tests {
         .join();
         assert!(result.is_err());
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "before\n");
-    }
-
-    #[test]
-    fn rows_are_formatted_on_the_writer_thread_in_order() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("bus.log");
-        let mut r = Recorder::with_format(&path, &[], 1024, CandumpRow::format).unwrap();
-        for k in 0..600u32 {
-            r.record(CandumpRow::new(
-                f64::from(k) * 1e-3,
-                "vcan0",
-                0x180 + (k % 6),
-                false,
-                &k.to_le_bytes(),
-                None,
-            ));
-        }
-        let stats = r.finish().unwrap();
-        assert_eq!((stats.written, stats.dropped), (600, 0));
-        let text = std::fs::read_to_string(&path).unwrap();
-        let lines: Vec<_> = text.lines().collect();
-        assert_eq!(lines.len(), 600);
-        assert_eq!(lines[0], "(0.000000) vcan0 180#00000000");
-        assert_eq!(
-            lines[599],
-            candump_line(
-                0.599,
-                "vcan0",
-                0x180 + 599 % 6,
-                false,
-                &599u32.to_le_bytes(),
-                None
-            )
-        );
     }
 
     #[test]
