@@ -226,14 +226,13 @@ fn main() -> ExitCode {
     // cycle: on one thread those hand-offs are function calls, across threads they are
     // wake-ups (a 15 s demo: 0.62 s wall on one thread, 1.0 s on two workers). Against
     // real buses the control loop keeps a worker of its own.
-    let builder = if matches!(cli.command, Command::Demo { .. }) {
+    let mut builder = if matches!(cli.command, Command::Demo { .. }) {
         tokio::runtime::Builder::new_current_thread()
     } else {
         let mut b = tokio::runtime::Builder::new_multi_thread();
         b.worker_threads(2);
         b
     };
-    let mut builder = builder;
     let runtime = match builder.enable_all().build() {
         Ok(r) => r,
         Err(e) => {
