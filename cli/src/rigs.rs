@@ -22,6 +22,7 @@ use crate::experiment::{self, Execution, ExperimentReport, FileRecord};
 use crate::outcome::{conclude, join_error, report_outcome, HostSummary, Speed};
 use crate::workers::{sim_outcome, spawn_logger, spawn_sim, PanicAt, SimFigures};
 use crate::Failure;
+use tether_firmware_sim::sim::worker::PhysicsWorker;
 
 /// Both rigs' descriptions, loaded and checked.
 struct Rigs {
@@ -178,6 +179,29 @@ pub struct Options {
     pub overrun: OverrunPolicy,
     /// Panic a worker (a test of the exit paths; `demo` only).
     pub inject_panic: Option<PanicAt>,
+    /// Whether the follower's physics gets a thread of its own (`demo` only).
+    pub physics_worker: WorkerChoice,
+}
+
+/// `tether demo --physics-worker`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum WorkerChoice {
+    /// When two or more CPUs are available.
+    Auto,
+    /// Always (on one CPU it only costs).
+    On,
+    /// Never: everything on one thread.
+    Off,
+}
+
+impl WorkerChoice {
+    fn wanted(self) -> bool {
+        match self {
+            WorkerChoice::Auto => PhysicsWorker::useful(),
+            WorkerChoice::On => true,
+            WorkerChoice::Off => false,
+        }
+    }
 }
 
 impl Options {
@@ -312,6 +336,15 @@ pub async fn demo(
             .filter(|p| p.leader == leader)
             .map(|p| p.at_s)
     };
+    // The follower's physics (the larger part) on a thread of its own when there is a
+    // second CPU: it runs while this thread runs the leader's physics.
+    let physics_worker = if o.physics_worker.wanted() {
+        let w = PhysicsWorker::start("follower-physics")
+            .map_err(|e| Failure::Run(anyhow!("cannot start the physics worker thread: {e}")))?;
+        Some(Arc::new(w))
+    } else {
+        None
+    };
     let started = std::time::Instant::now();
     let lsim = spawn_sim(
         leader_rig,
@@ -320,6 +353,7 @@ pub async fn demo(
         &rigs.leader_sim.file.faults,
         panic_at(true),
         stop_rx.clone(),
+        None,
     );
     let fsim = spawn_sim(
         follower_rig,
@@ -328,6 +362,7 @@ pub async fn demo(
         &rigs.follower_sim.file.faults,
         panic_at(false),
         stop_rx.clone(),
+        physics_worker.clone(),
     );
 
     let host = host_part(

@@ -11,6 +11,7 @@ use tether_drivers::{CanBus, Clock as _, ManualClock, VirtualEndpoint};
 use tether_firmware_sim::sim::config::FaultPlan;
 use tether_firmware_sim::sim::rig::{RigStats, SimRig};
 use tether_firmware_sim::sim::runner::{self, Mode as SimMode, RunOptions, RunnerStats};
+use tether_firmware_sim::sim::worker::PhysicsWorker;
 use tether_hal::Instant;
 use tether_host::telemetry::{candump_line, RecordStats, Recorder};
 use tether_models::plant::Plant;
@@ -58,7 +59,9 @@ pub fn figures(rig: &RigStats, runner: &RunnerStats) -> SimFigures {
 }
 
 /// What a simulator task gives back: the rig, its traffic, how its run ended.
-pub type SimOutput<P> = (SimRig<P>, RunnerStats, Result<(), runner::SimError>);
+/// The rig is boxed: a task's output is moved on every poll of its future, and a rig is
+/// kilobytes.
+pub type SimOutput<P> = (Box<SimRig<P>>, RunnerStats, Result<(), runner::SimError>);
 pub type SimTask<P> = tokio::task::JoinHandle<SimOutput<P>>;
 
 /// Where a test asks the demo to panic a worker (`--inject-panic`): the simulator of a
@@ -93,14 +96,17 @@ impl std::str::FromStr for PanicAt {
 }
 
 /// The lock-step runner of one rig on its endpoint, with the sim file's frame loss; it
-/// panics at `panic_at` (simulated time) when a test asks.
+/// panics at `panic_at` (simulated time) when a test asks. With a `worker`, the rig's
+/// physics runs there between SYNCs (same frames, bit for bit).
+#[allow(clippy::too_many_arguments)] // one call site per rig
 pub fn spawn_sim<P: Plant + Send + 'static>(
-    mut rig: SimRig<P>,
+    rig: SimRig<P>,
     endpoint: Arc<VirtualEndpoint>,
     clock: ManualClock,
     faults: &FaultPlan,
     panic_at: Option<f64>,
     stop: tokio::sync::watch::Receiver<bool>,
+    worker: Option<Arc<PhysicsWorker>>,
 ) -> SimTask<P> {
     let (drop_rate, drop_seed) = (faults.drop_rate, faults.drop_seed);
     tokio::spawn(async move {
@@ -108,6 +114,9 @@ pub fn spawn_sim<P: Plant + Send + 'static>(
         opts.clock = Some(clock.clone());
         opts.drop_rate = drop_rate;
         opts.drop_seed = drop_seed;
+        // Both rigs and the host share this process: whole answers keep the frames the
+        // same whichever thread runs which rig's physics.
+        opts.whole_answers = true;
         let mut stop = stop;
         let injected = async move {
             let Some(t) = panic_at else {
@@ -118,14 +127,21 @@ pub fn spawn_sim<P: Plant + Send + 'static>(
             }
             panic!("injected panic (--inject-panic) at {t} s of simulated time");
         };
-        let (stats, r) = runner::run_with_stats(&mut rig, &endpoint, &mut opts, async move {
+        let until_stopped = async move {
             tokio::select! {
                 _ = stop.wait_for(|s| *s) => {}
                 () = injected => {}
             }
-        })
-        .await;
-        (rig, stats, r)
+        };
+        let mut rig = Box::new(rig);
+        match worker {
+            Some(w) => runner::run_on_worker(rig, &*endpoint, &mut opts, until_stopped, &w).await,
+            None => {
+                let (stats, r) =
+                    runner::run_with_stats(&mut rig, &*endpoint, &mut opts, until_stopped).await;
+                (rig, stats, r)
+            }
+        }
     })
 }
 

@@ -4,11 +4,17 @@
 use std::path::Path;
 use std::process::Command;
 
-fn demo(out: &Path) -> serde_json::Value {
+fn demo(out: &Path, physics_worker: &str) -> serde_json::Value {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let status = Command::new(env!("CARGO_BIN_EXE_tether"))
         .current_dir(&root)
-        .args(["demo", "--quiet", "--out"])
+        .args([
+            "demo",
+            "--quiet",
+            "--physics-worker",
+            physics_worker,
+            "--out",
+        ])
         .arg(out)
         .status()
         .expect("tether runs");
@@ -21,15 +27,22 @@ fn demo(out: &Path) -> serde_json::Value {
 fn demo_tracks_within_five_percent_and_is_deterministic() {
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
-    let ma = demo(a.path());
-    let mb = demo(b.path());
+    // One run with the follower's physics on a thread of its own, one without: the
+    // outputs must not depend on which thread ran what.
+    let ma = demo(a.path(), "on");
+    let mb = demo(b.path(), "off");
     assert_eq!(ma, mb, "two lock-step runs must give the same metrics.json");
-    // The telemetry is identical too: the physics is bit-for-bit repeatable.
-    let t = "telemetry-phase2-2-adaptive.csv";
-    assert_eq!(
-        std::fs::read(a.path().join(t)).unwrap(),
-        std::fs::read(b.path().join(t)).unwrap()
-    );
+    // The telemetry and the bus logs are identical too, byte for byte: the physics is
+    // repeatable, and so is every frame, its time stamp and its place on the bus.
+    for f in [
+        "telemetry-phase2-2-adaptive.csv",
+        "bus-leader.log",
+        "bus-follower.log",
+    ] {
+        let same =
+            std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap();
+        assert!(same, "{f} differs between --physics-worker on and off");
+    }
     assert!(
         a.path().join("timing.json").exists(),
         "wall-clock timing is reported apart"

@@ -5,10 +5,12 @@
 //! - [`rig`]: [`rig::SimRig`], sans-I/O: frames, time and faults in, frames out;
 //! - [`config`]: the sim rig descriptions (`rigs/*-sim.toml`);
 //! - [`runner`]: lock-step and real-time runners over any `tether_drivers::CanBus`;
-//! - [`inprocess`]: a rig on an in-process bus endpoint, on its own thread.
+//! - [`inprocess`]: a rig on an in-process bus endpoint, on its own thread;
+//! - [`worker`]: a spinning worker thread that runs a rig's physics between SYNCs.
 
 pub mod config;
 pub mod inprocess;
 pub mod peripherals;
 pub mod rig;
 pub mod runner;
+pub mod worker;

@@ -38,6 +38,7 @@ use tether_hal::Instant;
 use tether_models::plant::Plant;
 
 use super::rig::{RigStats, SimRig};
+use super::worker::{Job, PhysicsWorker};
 
 /// What moves simulated time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -108,6 +109,13 @@ pub struct RunOptions {
     pub clock: Option<ManualClock>,
     /// Where [`RunnerEvent`]s go (`None`: nowhere).
     pub events: Option<EventSink>,
+    /// Lock-step: send a SYNC's answer (the TPDOs sampled at the SYNC) only once the
+    /// physics has run to the next SYNC, together with what that run queued, and let the
+    /// other tasks of this thread start first. For several rigs and a host on one process:
+    /// the host never sees half an answer, so the frames and their order do not depend on
+    /// which thread ran which physics when ([`run_on_worker`]). Off by default: across
+    /// processes, sending the TPDOs first lets the host compute while the physics runs.
+    pub whole_answers: bool,
 }
 
 impl RunOptions {
@@ -124,6 +132,7 @@ impl RunOptions {
             max_lag: None,
             clock: None,
             events: None,
+            whole_answers: false,
         }
     }
 }
@@ -264,37 +273,107 @@ impl Drops {
     }
 }
 
+/// Where the rig is while a loop runs.
+enum Home<'a, P: Plant> {
+    /// The caller's.
+    Borrowed(&'a mut SimRig<P>),
+    /// Boxed, so that it can go to a physics worker and come back; `None` only while it is
+    /// there, and then the loop awaits it and does nothing else.
+    Boxed(Option<Box<SimRig<P>>>),
+}
+
+const AWAY: &str = "the rig is away only while the loop awaits the physics worker";
+
+/// Hands a boxed rig to a worker to run to a time; gives it back (or the job's panic).
+type Offload<'a, P> =
+    Box<dyn Fn(Box<SimRig<P>>, Instant) -> Job<Box<SimRig<P>>> + Send + Sync + 'a>;
+
 struct Loop<'a, P: Plant, B: CanBus> {
-    rig: &'a mut SimRig<P>,
+    home: Home<'a, P>,
+    offload: Option<Offload<'a, P>>,
     bus: &'a B,
     opts: &'a mut RunOptions,
     stats: RunnerStats,
     drop_in: Drops,
     drop_out: Drops,
     last_warning: Option<tokio::time::Instant>,
+    /// A SYNC's answer held back ([`RunOptions::whole_answers`]), kept for its capacity.
+    answer: Vec<CanAnyFrame>,
+}
+
+/// Pending once (re-scheduled at once, behind the tasks already ready), then ready.
+struct YieldOnce(bool);
+
+impl Future for YieldOnce {
+    type Output = ();
+    fn poll(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<()> {
+        if self.0 {
+            return std::task::Poll::Ready(());
+        }
+        self.0 = true;
+        cx.waker().wake_by_ref();
+        std::task::Poll::Pending
+    }
 }
 
 impl<P: Plant, B: CanBus> Loop<'_, P, B> {
+    fn rig(&mut self) -> &mut SimRig<P> {
+        match &mut self.home {
+            Home::Borrowed(r) => r,
+            Home::Boxed(b) => b.as_mut().expect(AWAY),
+        }
+    }
+
+    fn rig_ref(&self) -> &SimRig<P> {
+        match &self.home {
+            Home::Borrowed(r) => r,
+            Home::Boxed(b) => b.as_ref().expect(AWAY),
+        }
+    }
+
+    /// Run the rig to `t`: here, or on the physics worker while this task yields (other
+    /// tasks of this thread run meanwhile, the other rig's physics among them).
+    async fn advance_to(&mut self, t: Instant) {
+        if let (Some(offload), Home::Boxed(slot)) = (&self.offload, &mut self.home) {
+            let rig = slot.take().expect(AWAY);
+            match offload(rig, t).await {
+                Ok(rig) => *slot = Some(rig),
+                // As if the physics had panicked here, as it does without a worker.
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        } else {
+            self.rig().advance_to(t);
+        }
+    }
+
     async fn flush(&mut self) -> Result<(), SimError> {
         if let Some(c) = &self.opts.clock {
-            c.set(self.rig.time());
+            c.set(self.rig_ref().time());
         }
-        while let Some(f) = self.rig.poll_transmit::<CanAnyFrame>() {
-            if self.drop_out.drop_next() {
-                self.stats.dropped_out += 1;
-                continue;
-            }
-            match self.bus.send(&f).await {
-                Ok(()) => self.stats.frames_out += 1,
-                Err(e) if e.is_transient() => self.stats.bus_errors += 1,
-                Err(e) => return Err(e.into()),
-            }
+        while let Some(f) = self.rig().poll_transmit::<CanAnyFrame>() {
+            self.send(&f).await?;
+        }
+        Ok(())
+    }
+
+    async fn send(&mut self, f: &CanAnyFrame) -> Result<(), SimError> {
+        if self.drop_out.drop_next() {
+            self.stats.dropped_out += 1;
+            return Ok(());
+        }
+        match self.bus.send(f).await {
+            Ok(()) => self.stats.frames_out += 1,
+            Err(e) if e.is_transient() => self.stats.bus_errors += 1,
+            Err(e) => return Err(e.into()),
         }
         Ok(())
     }
 
     fn is_sync(&self, f: &CanAnyFrame) -> bool {
-        matches!(f.id(), Id::Standard(s) if s.as_raw() == self.rig.sync_cob_id())
+        matches!(f.id(), Id::Standard(s) if s.as_raw() == self.rig_ref().sync_cob_id())
             && !f.is_remote_frame()
             && f.dlc() <= 1
     }
@@ -323,20 +402,47 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
 
     async fn lock_step_frame(&mut self, f: CanAnyFrame) -> Result<(), SimError> {
         let sync = self.is_sync(&f);
-        self.rig.handle_frame(&f);
-        self.flush().await?;
-        if sync {
-            self.stats.syncs += 1;
-            let period = self
-                .rig
-                .communication_cycle_period()
-                .or(self.opts.fallback_period)
-                .ok_or_else(|| SimError::NoPeriod {
-                    bus: self.bus.name().to_owned(),
-                })?;
-            let t = self.rig.time() + period;
-            self.rig.advance_to(t);
+        self.rig().handle_frame(&f);
+        if !sync {
+            return self.flush().await;
+        }
+        self.stats.syncs += 1;
+        let period = self
+            .rig_ref()
+            .communication_cycle_period()
+            .or(self.opts.fallback_period)
+            .ok_or_else(|| SimError::NoPeriod {
+                bus: self.bus.name().to_owned(),
+            })?;
+        let sampled_at = self.rig_ref().time();
+        let t = sampled_at + period;
+        if !self.opts.whole_answers {
             self.flush().await?;
+            self.advance_to(t).await;
+            return self.flush().await;
+        }
+        let mut answer = std::mem::take(&mut self.answer);
+        answer.clear();
+        while let Some(f) = self.rig().poll_transmit::<CanAnyFrame>() {
+            answer.push(f);
+        }
+        if self.offload.is_none() {
+            // A rig that hands its physics to a worker may be next in line: let it.
+            YieldOnce(false).await;
+        }
+        self.advance_to(t).await;
+        if let Some(c) = &self.opts.clock {
+            c.set(sampled_at);
+        }
+        let sent = self.send_all(&answer).await;
+        self.answer = answer;
+        sent?;
+        self.flush().await
+    }
+
+    async fn send_all(&mut self, frames: &[CanAnyFrame]) -> Result<(), SimError> {
+        for f in frames {
+            self.send(f).await?;
         }
         Ok(())
     }
@@ -358,7 +464,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     /// Real time: run the rig up to the wall clock.
     fn catch_up(&mut self, start_wall: tokio::time::Instant, start_sim: Instant) {
         let target = start_sim + start_wall.elapsed();
-        self.rig.advance_to(target);
+        self.rig().advance_to(target);
     }
 
     fn measure_lag(
@@ -367,7 +473,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         start_sim: Instant,
     ) -> Result<(), SimError> {
         let wall = start_sim + start_wall.elapsed();
-        let lag = wall - self.rig.time();
+        let lag = wall - self.rig_ref().time();
         self.stats.lag.record(lag, self.opts.lag_warning);
         if let Some(limit) = self.opts.max_lag.filter(|l| lag > *l) {
             return Err(SimError::FellBehind {
@@ -383,7 +489,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
                 .is_none_or(|t| now - t >= Duration::from_secs(1));
             if due {
                 self.last_warning = Some(now);
-                let sim_time = self.rig.time();
+                let sim_time = self.rig_ref().time();
                 if let Some(sink) = self.opts.events.as_mut() {
                     sink(RunnerEvent::Lagging { lag, sim_time });
                 }
@@ -395,7 +501,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     async fn real_time(&mut self, stop: impl Future<Output = ()>) -> Result<(), SimError> {
         let mut stop = pin!(stop);
         let start_wall = tokio::time::Instant::now();
-        let start_sim = self.rig.time();
+        let start_sim = self.rig_ref().time();
         let mut tick = tokio::time::interval(self.opts.slice.max(Duration::from_micros(50)));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
@@ -413,7 +519,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
                     loop {
                         if let Some(f) = next {
                             self.stats.syncs += u64::from(self.is_sync(&f));
-                            self.rig.handle_frame(&f);
+                            self.rig().handle_frame(&f);
                         }
                         let r = match self.bus.try_recv() {
                             Ok(None) => break,
@@ -455,27 +561,66 @@ pub async fn run_with_stats<P: Plant, B: CanBus>(
     opts: &mut RunOptions,
     stop: impl Future<Output = ()>,
 ) -> (RunnerStats, Result<(), SimError>) {
-    let drop_in = Drops::new(opts.drop_rate, opts.drop_seed);
-    let drop_out = Drops::new(opts.drop_rate, opts.drop_seed ^ 0xD1B5_4A32_D192_ED03);
-    let mode = opts.mode;
-    let mut l = Loop {
-        rig,
-        bus,
-        opts,
-        stats: RunnerStats::default(),
-        drop_in,
-        drop_out,
-        last_warning: None,
-    };
-    l.rig.boot();
-    let r = match l.flush().await {
-        Err(e) => Err(e),
-        Ok(()) => match mode {
-            Mode::LockStep => l.lock_step(stop).await,
-            Mode::RealTime => l.real_time(stop).await,
-        },
-    };
+    let mut l = Loop::new(Home::Borrowed(rig), None, bus, opts);
+    let r = l.serve(stop).await;
     (l.stats, r)
+}
+
+/// [`run_with_stats`] with the rig's lock-step physics on `worker`: between two SYNCs the
+/// rig is on the worker thread and this task yields, so that another rig on this thread
+/// (or the host) runs at the same time. Frames are still received and sent by this task,
+/// in the same order, so a lock-step run gives the same frames, bit for bit, as without a
+/// worker. Real time runs its physics here. Gives the rig back.
+pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus>(
+    rig: Box<SimRig<P>>,
+    bus: &B,
+    opts: &mut RunOptions,
+    stop: impl Future<Output = ()>,
+    worker: &PhysicsWorker,
+) -> (Box<SimRig<P>>, RunnerStats, Result<(), SimError>) {
+    let offload: Offload<'_, P> = Box::new(move |mut rig: Box<SimRig<P>>, t: Instant| {
+        worker.run(move || {
+            rig.advance_to(t);
+            rig
+        })
+    });
+    let mut l = Loop::new(Home::Boxed(Some(rig)), Some(offload), bus, opts);
+    let r = l.serve(stop).await;
+    let rig = match l.home {
+        Home::Boxed(b) => b.expect(AWAY),
+        Home::Borrowed(_) => unreachable!("run_on_worker boxes the rig"),
+    };
+    (rig, l.stats, r)
+}
+
+impl<'a, P: Plant, B: CanBus> Loop<'a, P, B> {
+    fn new(
+        home: Home<'a, P>,
+        offload: Option<Offload<'a, P>>,
+        bus: &'a B,
+        opts: &'a mut RunOptions,
+    ) -> Self {
+        Loop {
+            home,
+            offload,
+            bus,
+            drop_in: Drops::new(opts.drop_rate, opts.drop_seed),
+            drop_out: Drops::new(opts.drop_rate, opts.drop_seed ^ 0xD1B5_4A32_D192_ED03),
+            opts,
+            stats: RunnerStats::default(),
+            last_warning: None,
+            answer: Vec::new(),
+        }
+    }
+
+    async fn serve(&mut self, stop: impl Future<Output = ()>) -> Result<(), SimError> {
+        self.rig().boot();
+        self.flush().await?;
+        match self.opts.mode {
+            Mode::LockStep => self.lock_step(stop).await,
+            Mode::RealTime => self.real_time(stop).await,
+        }
+    }
 }
 
 #[cfg(test)]
