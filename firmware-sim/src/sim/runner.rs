@@ -284,9 +284,13 @@ enum Home<'a, P: Plant> {
 
 const AWAY: &str = "the rig is away only while the loop awaits the physics worker";
 
-/// Hands a boxed rig to a worker to run to a time; gives it back (or the job's panic).
-type Offload<'a, P> =
-    Box<dyn Fn(Box<SimRig<P>>, Instant) -> Job<Box<SimRig<P>>> + Send + Sync + 'a>;
+/// Hands a boxed rig and a SYNC's work to a worker; gives both back (or the job's panic).
+type Offload<'a, P> = Box<
+    dyn Fn(Box<SimRig<P>>, SyncWork, CanAnyFrame, Instant) -> Job<(Box<SimRig<P>>, SyncWork)>
+        + Send
+        + Sync
+        + 'a,
+>;
 
 struct Loop<'a, P: Plant, B: CanBus> {
     home: Home<'a, P>,
@@ -297,8 +301,33 @@ struct Loop<'a, P: Plant, B: CanBus> {
     drop_in: Drops,
     drop_out: Drops,
     last_warning: Option<tokio::time::Instant>,
-    /// A SYNC's answer held back ([`RunOptions::whole_answers`]), kept for its capacity.
+    /// Whole-answer lock-step's buffers, kept for their capacity.
+    work: SyncWork,
+}
+
+/// What a SYNC sets off in whole-answer lock-step ([`RunOptions::whole_answers`]): the
+/// rig takes the SYNC (its drives sample and queue their TPDOs: the answer), runs to the
+/// next SYNC, and what that queued (heartbeats, EMCYs, event TPDOs) is kept apart. The
+/// buffers travel with the rig to the worker and back.
+#[derive(Debug, Default)]
+struct SyncWork {
     answer: Vec<CanAnyFrame>,
+    after: Vec<CanAnyFrame>,
+}
+
+impl SyncWork {
+    fn run<P: Plant>(&mut self, rig: &mut SimRig<P>, sync: &CanAnyFrame, until: Instant) {
+        self.answer.clear();
+        self.after.clear();
+        rig.handle_frame(sync);
+        while let Some(f) = rig.poll_transmit::<CanAnyFrame>() {
+            self.answer.push(f);
+        }
+        rig.advance_to(until);
+        while let Some(f) = rig.poll_transmit::<CanAnyFrame>() {
+            self.after.push(f);
+        }
+    }
 }
 
 /// Pending once (re-scheduled at once, behind the tasks already ready), then ready.
@@ -334,18 +363,24 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         }
     }
 
-    /// Run the rig to `t`: here, or on the physics worker while this task yields (other
-    /// tasks of this thread run meanwhile, the other rig's physics among them).
-    async fn advance_to(&mut self, t: Instant) {
+    /// A SYNC's whole work ([`SyncWork`]): here, or on the physics worker while this task
+    /// yields (other tasks of this thread run meanwhile, the other rig's physics among
+    /// them).
+    async fn sync_work(&mut self, work: &mut SyncWork, sync: &CanAnyFrame, until: Instant) {
         if let (Some(offload), Home::Boxed(slot)) = (&self.offload, &mut self.home) {
             let rig = slot.take().expect(AWAY);
-            match offload(rig, t).await {
-                Ok(rig) => *slot = Some(rig),
+            match offload(rig, std::mem::take(work), sync.clone(), until).await {
+                Ok((rig, done)) => {
+                    *slot = Some(rig);
+                    *work = done;
+                }
                 // As if the physics had panicked here, as it does without a worker.
                 Err(panic) => std::panic::resume_unwind(panic),
             }
         } else {
-            self.rig().advance_to(t);
+            // A rig that hands its physics to a worker may be next in line: let it start.
+            YieldOnce(false).await;
+            work.run(self.rig(), sync, until);
         }
     }
 
@@ -402,11 +437,15 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
 
     async fn lock_step_frame(&mut self, f: CanAnyFrame) -> Result<(), SimError> {
         let sync = self.is_sync(&f);
-        self.rig().handle_frame(&f);
+        if !(sync && self.opts.whole_answers) {
+            self.rig().handle_frame(&f);
+        }
         if !sync {
             return self.flush().await;
         }
         self.stats.syncs += 1;
+        // A SYNC does not change 0x1006: reading it before or after handing the SYNC over
+        // is the same.
         let period = self
             .rig_ref()
             .communication_cycle_period()
@@ -415,29 +454,26 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
                 bus: self.bus.name().to_owned(),
             })?;
         let sampled_at = self.rig_ref().time();
-        let t = sampled_at + period;
+        let until = sampled_at + period;
         if !self.opts.whole_answers {
             self.flush().await?;
-            self.advance_to(t).await;
+            self.rig().advance_to(until);
             return self.flush().await;
         }
-        let mut answer = std::mem::take(&mut self.answer);
-        answer.clear();
-        while let Some(f) = self.rig().poll_transmit::<CanAnyFrame>() {
-            answer.push(f);
-        }
-        if self.offload.is_none() {
-            // A rig that hands its physics to a worker may be next in line: let it.
-            YieldOnce(false).await;
-        }
-        self.advance_to(t).await;
+        let mut work = std::mem::take(&mut self.work);
+        self.sync_work(&mut work, &f, until).await;
         if let Some(c) = &self.opts.clock {
             c.set(sampled_at);
         }
-        let sent = self.send_all(&answer).await;
-        self.answer = answer;
-        sent?;
-        self.flush().await
+        let mut sent = self.send_all(&work.answer).await;
+        if sent.is_ok() {
+            if let Some(c) = &self.opts.clock {
+                c.set(self.rig_ref().time());
+            }
+            sent = self.send_all(&work.after).await;
+        }
+        self.work = work;
+        sent
     }
 
     async fn send_all(&mut self, frames: &[CanAnyFrame]) -> Result<(), SimError> {
@@ -566,11 +602,12 @@ pub async fn run_with_stats<P: Plant, B: CanBus>(
     (l.stats, r)
 }
 
-/// [`run_with_stats`] with the rig's lock-step physics on `worker`: between two SYNCs the
-/// rig is on the worker thread and this task yields, so that another rig on this thread
-/// (or the host) runs at the same time. Frames are still received and sent by this task,
-/// in the same order, so a lock-step run gives the same frames, bit for bit, as without a
-/// worker. Real time runs its physics here. Gives the rig back.
+/// [`run_with_stats`] with the rig's lock-step SYNC work on `worker`: from a SYNC to the
+/// next the rig is on the worker thread and this task yields, so that another rig on this
+/// thread runs at the same time. Sets [`RunOptions::whole_answers`]: frames are received
+/// and sent by this task, in the same order and with the same time stamps as a
+/// whole-answer run without a worker, bit for bit. Real time runs its physics here.
+/// Gives the rig back.
 pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus>(
     rig: Box<SimRig<P>>,
     bus: &B,
@@ -578,12 +615,13 @@ pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus>(
     stop: impl Future<Output = ()>,
     worker: &PhysicsWorker,
 ) -> (Box<SimRig<P>>, RunnerStats, Result<(), SimError>) {
-    let offload: Offload<'_, P> = Box::new(move |mut rig: Box<SimRig<P>>, t: Instant| {
+    let offload: Offload<'_, P> = Box::new(move |mut rig, mut work, sync, until| {
         worker.run(move || {
-            rig.advance_to(t);
-            rig
+            work.run(&mut rig, &sync, until);
+            (rig, work)
         })
     });
+    opts.whole_answers = true;
     let mut l = Loop::new(Home::Boxed(Some(rig)), Some(offload), bus, opts);
     let r = l.serve(stop).await;
     let rig = match l.home {
@@ -609,7 +647,7 @@ impl<'a, P: Plant, B: CanBus> Loop<'a, P, B> {
             opts,
             stats: RunnerStats::default(),
             last_warning: None,
-            answer: Vec::new(),
+            work: SyncWork::default(),
         }
     }
 
