@@ -369,7 +369,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     async fn sync_work(&mut self, work: &mut SyncWork, sync: &CanAnyFrame, until: Instant) {
         if let (Some(offload), Home::Boxed(slot)) = (&self.offload, &mut self.home) {
             let rig = slot.take().expect(AWAY);
-            match offload(rig, std::mem::take(work), sync.clone(), until).await {
+            match offload(rig, std::mem::take(work), *sync, until).await {
                 Ok((rig, done)) => {
                     *slot = Some(rig);
                     *work = done;
