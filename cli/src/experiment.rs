@@ -128,9 +128,24 @@ pub async fn execute<A: CanBus, B: CanBus>(
     match result {
         Ok((report, figures)) => {
             disable_all(leader, follower).await;
-            // Drawn once the drives are off: it takes longer than a cycle.
-            let drawn = figures.iter().try_for_each(|f| {
-                plot::speed_tracking(&f.speeds, &f.title, Some(&f.png), Some(&f.svg))
+            // Drawn once the drives are off (it takes longer than a cycle), each figure on
+            // a thread of its own: rasterising is most of a demo's last 50 ms.
+            let drawn = std::thread::scope(|s| {
+                let draws: Vec<_> = figures
+                    .iter()
+                    .map(|f| {
+                        s.spawn(|| {
+                            plot::speed_tracking(&f.speeds, &f.title, Some(&f.png), Some(&f.svg))
+                        })
+                    })
+                    .collect();
+                // A drawing thread that panicked is a bug in the plotting: report it as
+                // the panic it is.
+                draws
+                    .into_iter()
+                    .map(|d| d.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                    .collect::<Result<Vec<()>, _>>()
+                    .map(|_| ())
             });
             Execution {
                 result: drawn.map(|()| report).map_err(anyhow::Error::new),
