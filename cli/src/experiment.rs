@@ -22,6 +22,7 @@ use tether_host::telemetry::RecordStats;
 use tether_host::teleop::{DampingSettings, Teleop, TeleopModel};
 
 use crate::observer::TelemetryObserver;
+use tether_firmware_sim::sim::worker::PhysicsWorker;
 
 /// One phase-2 run's figures.
 #[derive(Clone, Debug, Serialize)]
@@ -88,12 +89,15 @@ pub struct Execution {
 }
 
 /// How the experiment runs, beyond the plan.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone)]
 pub struct Settings {
     /// Show progress bars.
     pub show_progress: bool,
     /// What a late cycle does.
     pub overrun: OverrunPolicy,
+    /// Format telemetry rows as background work on this thread (the demo's physics
+    /// worker) instead of in the control loop.
+    pub formatter: Option<Arc<PhysicsWorker>>,
 }
 
 /// Run phase 1 once and phase 2 per policy; write the outputs into `out`. On every exit
@@ -241,8 +245,8 @@ async fn execute_inner<A: CanBus, B: CanBus>(
             n,
             label,
             stop.clone(),
-            settings.show_progress,
-            settings.overrun,
+            (settings.show_progress, settings.overrun),
+            settings.formatter.clone(),
         )
     };
     let mut keep = |path: &Path, lines: RecordStats| {

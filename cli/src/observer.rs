@@ -2,15 +2,97 @@
 //! flag and the answer to a control-loop overrun.
 
 use std::path::Path;
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use indicatif::{ProgressBar, ProgressStyle};
+use tether_firmware_sim::sim::worker::PhysicsWorker;
 use tether_host::run::{AxisCurrents, Observer, Overrun, OverrunPolicy};
 use tether_host::telemetry::{RecordError, RecordStats, Recorder};
 use tether_host::teleop::{CycleRecord, Feedback, Phase, Setpoints};
 
+/// Where rows are formatted: here, in the control loop, or as background work on the
+/// physics worker, in the time it waits for the next SYNC (off the demo's critical path).
+enum Sink {
+    Here(Recorder),
+    Worker {
+        recorder: Arc<Mutex<Recorder>>,
+        worker: Arc<PhysicsWorker>,
+    },
+}
+
+fn lock(m: &Mutex<Recorder>) -> MutexGuard<'_, Recorder> {
+    // A panic while a row was recorded leaves the recorder as it was between two lines.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// One cycle's telemetry, unformatted.
+#[derive(Clone, Copy, Debug)]
+struct Row {
+    phase: u8,
+    t_s: f64,
+    /// Per leg: set point m, length m, speed m/s, current A.
+    leader: [[f64; 4]; 6],
+    /// Per joint: set point rad, angle rad, speed rad/s, current A.
+    follower: [[f64; 4]; 6],
+    /// Per task-space axis: desired, actual.
+    twist: [[f64; 2]; 6],
+    lambda: f64,
+    manipulability: f64,
+}
+
+impl Row {
+    fn new(
+        phase: Phase,
+        fb: &Feedback,
+        sp: &Setpoints,
+        rec: &CycleRecord,
+        i: &AxisCurrents,
+    ) -> Self {
+        Row {
+            phase: if phase == Phase::Record { 1 } else { 2 },
+            t_s: rec.t_s,
+            leader: core::array::from_fn(|k| {
+                [
+                    sp.leader_legs_m[k],
+                    fb.leader_legs_m[k],
+                    fb.leader_leg_speeds_m_s[k],
+                    i.leader_a[k],
+                ]
+            }),
+            follower: core::array::from_fn(|k| {
+                [
+                    sp.follower_q_rad[k],
+                    fb.follower_q_rad[k],
+                    fb.follower_qd_rad_s[k],
+                    i.follower_a[k],
+                ]
+            }),
+            twist: core::array::from_fn(|k| {
+                [rec.follower_twist_desired[k], rec.follower_twist_actual[k]]
+            }),
+            lambda: rec.lambda,
+            manipulability: rec.manipulability,
+        }
+    }
+
+    fn line(&self) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::with_capacity(1024);
+        let _ = write!(s, "{},{:.6}", self.phase, self.t_s);
+        for [a, b, c, d] in self.leader.iter().chain(&self.follower) {
+            let _ = write!(s, ",{a:.9},{b:.9},{c:.9},{d:.5}");
+        }
+        for [a, b] in &self.twist {
+            let _ = write!(s, ",{a:.9},{b:.9}");
+        }
+        let _ = write!(s, ",{:.6},{:.6}", self.lambda, self.manipulability);
+        s
+    }
+}
+
 /// Writes one CSV row per cycle and drives the progress bar.
 pub struct TelemetryObserver {
-    recorder: Recorder,
+    sink: Sink,
     progress: ProgressBar,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     overrun: OverrunPolicy,
@@ -44,16 +126,23 @@ fn header() -> String {
 
 impl TelemetryObserver {
     /// Telemetry to `path`, a bar over `total_cycles`, stopping when `stop` is set, and
-    /// `overrun` the answer to a late cycle.
+    /// `overrun` the answer to a late cycle; rows formatted on `formatter` if given.
     pub fn create(
         path: &Path,
         total_cycles: u64,
         label: &str,
         stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-        show_progress: bool,
-        overrun: OverrunPolicy,
+        (show_progress, overrun): (bool, OverrunPolicy),
+        formatter: Option<Arc<PhysicsWorker>>,
     ) -> Result<Self, RecordError> {
         let recorder = Recorder::create(path, &[header()], 1 << 16)?;
+        let sink = match formatter {
+            Some(worker) => Sink::Worker {
+                recorder: Arc::new(Mutex::new(recorder)),
+                worker,
+            },
+            None => Sink::Here(recorder),
+        };
         let progress = if show_progress {
             let pb = ProgressBar::new(total_cycles);
             pb.set_style(
@@ -67,7 +156,7 @@ impl TelemetryObserver {
             ProgressBar::hidden()
         };
         Ok(TelemetryObserver {
-            recorder,
+            sink,
             progress,
             stop,
             overrun,
@@ -83,7 +172,14 @@ impl TelemetryObserver {
     /// Flush and close the file; returns the line counts.
     pub fn finish(&mut self) -> Result<RecordStats, RecordError> {
         self.progress.finish_and_clear();
-        self.recorder.finish()
+        match &mut self.sink {
+            Sink::Here(r) => r.finish(),
+            Sink::Worker { recorder, worker } => {
+                // Every row queued so far is recorded before the file closes.
+                worker.wait_background();
+                lock(recorder).finish()
+            }
+        }
     }
 }
 
@@ -96,43 +192,17 @@ impl Observer for TelemetryObserver {
         rec: &CycleRecord,
         i: &AxisCurrents,
     ) {
-        use std::fmt::Write as _;
-        let mut s = String::with_capacity(1024);
-        let _ = write!(
-            s,
-            "{},{:.6}",
-            if phase == Phase::Record { 1 } else { 2 },
-            rec.t_s
-        );
-        for k in 0..6 {
-            let _ = write!(
-                s,
-                ",{:.9},{:.9},{:.9},{:.5}",
-                sp.leader_legs_m[k],
-                fb.leader_legs_m[k],
-                fb.leader_leg_speeds_m_s[k],
-                i.leader_a[k]
-            );
+        let row = Row::new(phase, fb, sp, rec, i);
+        match &mut self.sink {
+            Sink::Here(r) => r.record(row.line()),
+            Sink::Worker { recorder, worker } => {
+                let recorder = recorder.clone();
+                worker.background(move || {
+                    let line = row.line();
+                    lock(&recorder).record(line);
+                });
+            }
         }
-        for k in 0..6 {
-            let _ = write!(
-                s,
-                ",{:.9},{:.9},{:.9},{:.5}",
-                sp.follower_q_rad[k],
-                fb.follower_q_rad[k],
-                fb.follower_qd_rad_s[k],
-                i.follower_a[k]
-            );
-        }
-        for k in 0..6 {
-            let _ = write!(
-                s,
-                ",{:.9},{:.9}",
-                rec.follower_twist_desired[k], rec.follower_twist_actual[k]
-            );
-        }
-        let _ = write!(s, ",{:.6},{:.6}", rec.lambda, rec.manipulability);
-        self.recorder.record(s);
         self.progress.inc(1);
         if self.progress.position().is_multiple_of(500) {
             self.progress.set_message(match phase {

@@ -209,6 +209,7 @@ impl Options {
         experiment::Settings {
             show_progress: self.progress,
             overrun: self.overrun,
+            formatter: None,
         }
     }
 }
@@ -226,7 +227,7 @@ async fn host_part<A: CanBus, B: CanBus>(
     cfg: &RunConfig,
     rigs: &Rigs,
     out: &Path,
-    o: Options,
+    settings: experiment::Settings,
     stop: Arc<AtomicBool>,
 ) -> HostPart {
     let (l, f) = tokio::join!(bring_up(lbus, lcfg, lclock), bring_up(fbus, fcfg, fclock));
@@ -245,7 +246,7 @@ async fn host_part<A: CanBus, B: CanBus>(
         &plan(cfg),
         out,
         stop,
-        o.settings(),
+        settings,
     )
     .await;
     let hosts = vec![
@@ -372,7 +373,10 @@ pub async fn demo(
         &cfg,
         &rigs,
         &out,
-        o,
+        experiment::Settings {
+            formatter: physics_worker.clone(),
+            ..o.settings()
+        },
         stop.clone(),
     )
     .await;
@@ -508,7 +512,7 @@ pub async fn run(
         &cfg,
         &rigs,
         &out,
-        o,
+        o.settings(),
         stop,
     )
     .await;

@@ -28,6 +28,25 @@ pub const SPIN: Duration = Duration::from_micros(300);
 
 type Task = Box<dyn FnOnce() + Send>;
 
+/// Jobs first, then background work, each in submission order.
+#[derive(Default)]
+struct Tasks {
+    jobs: VecDeque<Task>,
+    background: VecDeque<Task>,
+}
+
+impl Tasks {
+    fn next(&mut self) -> Option<Task> {
+        self.jobs
+            .pop_front()
+            .or_else(|| self.background.pop_front())
+    }
+
+    fn is_empty(&self) -> bool {
+        self.jobs.is_empty() && self.background.is_empty()
+    }
+}
+
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     // Jobs run outside every lock (and inside catch_unwind), so a poisoned lock only
     // means a panic between two plain assignments: the data is consistent.
@@ -35,8 +54,8 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 struct Queue {
-    tasks: Mutex<VecDeque<Task>>,
-    /// Set with the queue non-empty, cleared by the worker when it empties it: what the
+    tasks: Mutex<Tasks>,
+    /// Set with a queue non-empty, cleared by the worker when it empties both: what the
     /// worker spins on, so that spinning takes no lock.
     pending: AtomicBool,
     /// The worker is parked (or about to): a submitter must unpark it.
@@ -60,7 +79,7 @@ impl PhysicsWorker {
     /// Start the worker thread, named `name`.
     pub fn start(name: &str) -> std::io::Result<Self> {
         let queue = Arc::new(Queue {
-            tasks: Mutex::new(VecDeque::new()),
+            tasks: Mutex::new(Tasks::default()),
             pending: AtomicBool::new(false),
             sleeping: AtomicBool::new(false),
             shutdown: AtomicBool::new(false),
@@ -93,16 +112,46 @@ impl PhysicsWorker {
                 w.wake();
             }
         });
-        lock(&self.queue.tasks).push_back(task);
+        self.push(task, false);
+        Job {
+            slot,
+            spin_until: None,
+        }
+    }
+
+    /// Queue `f` behind every job: work off the critical path (formatting logs) that fills
+    /// the worker's waits. Keep each piece short (microseconds): a job that comes while it
+    /// runs waits for it. Background work runs in submission order; dropping the worker
+    /// runs what is queued.
+    pub fn background(&self, f: impl FnOnce() + Send + 'static) {
+        self.push(Box::new(f), true);
+    }
+
+    /// Block until every piece of background work queued before this call has run.
+    pub fn wait_background(&self) {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
+        self.background(move || {
+            let _ = tx.send(());
+        });
+        // The worker runs it unless its thread died, and then the sender is dropped: both
+        // end the wait.
+        let _ = rx.recv();
+    }
+
+    fn push(&self, task: Task, background: bool) {
+        {
+            let mut tasks = lock(&self.queue.tasks);
+            if background {
+                tasks.background.push_back(task);
+            } else {
+                tasks.jobs.push_back(task);
+            }
+        }
         // SeqCst here and in the worker's sleep: of "I queued, are you asleep?" and "I am
         // going to sleep, is anything queued?" at least one side sees the other.
         self.queue.pending.store(true, Ordering::SeqCst);
         if self.queue.sleeping.load(Ordering::SeqCst) {
             self.handle.unpark();
-        }
-        Job {
-            slot,
-            spin_until: None,
         }
     }
 }
@@ -120,7 +169,7 @@ impl Drop for PhysicsWorker {
 
 fn serve(q: &Queue) {
     loop {
-        let next = lock(&q.tasks).pop_front();
+        let next = lock(&q.tasks).next();
         if let Some(task) = next {
             task();
             continue;
@@ -261,6 +310,28 @@ mod tests {
             42
         }));
         assert_eq!(r.unwrap(), 42);
+    }
+
+    #[test]
+    fn background_work_runs_in_order_after_jobs_and_can_be_waited_for() {
+        let w = PhysicsWorker::start("test-worker").unwrap();
+        let log = Arc::new(Mutex::new(Vec::new()));
+        // Hold the worker in a job while work queues behind it.
+        let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+        let first = w.run(move || go_rx.recv().unwrap());
+        for i in 0..50 {
+            let log = log.clone();
+            w.background(move || log.lock().unwrap().push(i));
+        }
+        let l = log.clone();
+        let job = w.run(move || l.lock().unwrap().push(-1));
+        go_tx.send(()).unwrap();
+        block_on(first).unwrap();
+        block_on(job).unwrap();
+        w.wait_background();
+        let log = log.lock().unwrap();
+        assert_eq!(log[0], -1, "a job goes before queued background work");
+        assert_eq!(log[1..], (0..50).collect::<Vec<_>>());
     }
 
     #[test]
