@@ -318,11 +318,22 @@ pub async fn demo(
         Arc::new(fbus.endpoint("sim")),
     );
     let (lhost_ep, fhost_ep) = (lbus.endpoint("host"), fbus.endpoint("host"));
+    // The follower's physics (the larger part) on a thread of its own when there is a
+    // second CPU: it runs while this thread runs the leader's physics, and formats the
+    // telemetry and the bus logs while it waits.
+    let physics_worker = if o.physics_worker.wanted() {
+        let w = PhysicsWorker::start("follower-physics")
+            .map_err(|e| Failure::Run(anyhow!("cannot start the physics worker thread: {e}")))?;
+        Some(Arc::new(w))
+    } else {
+        None
+    };
     let llog = spawn_logger(
         lbus.endpoint("log"),
         "vcan0",
         &out.join("bus-leader.log"),
         log_stop_rx.clone(),
+        physics_worker.clone(),
     )
     .map_err(Failure::Run)?;
     let flog = spawn_logger(
@@ -330,21 +341,13 @@ pub async fn demo(
         "vcan1",
         &out.join("bus-follower.log"),
         log_stop_rx,
+        physics_worker.clone(),
     )
     .map_err(Failure::Run)?;
     let panic_at = |leader: bool| {
         o.inject_panic
             .filter(|p| p.leader == leader)
             .map(|p| p.at_s)
-    };
-    // The follower's physics (the larger part) on a thread of its own when there is a
-    // second CPU: it runs while this thread runs the leader's physics.
-    let physics_worker = if o.physics_worker.wanted() {
-        let w = PhysicsWorker::start("follower-physics")
-            .map_err(|e| Failure::Run(anyhow!("cannot start the physics worker thread: {e}")))?;
-        Some(Arc::new(w))
-    } else {
-        None
     };
     let started = std::time::Instant::now();
     let lsim = spawn_sim(

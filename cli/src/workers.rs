@@ -145,6 +145,11 @@ pub fn spawn_sim<P: Plant + Send + 'static>(
     })
 }
 
+fn lock(r: &std::sync::Mutex<Recorder>) -> std::sync::MutexGuard<'_, Recorder> {
+    // Poisoned only by a panic between two lines: the recorder is consistent.
+    r.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
     use tether_hal::can::Frame as _;
     let f = &rx.frame;
@@ -165,27 +170,61 @@ fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
 
 /// A task that writes every frame of `endpoint` to `path` in candump format until `stop`
 /// is set and the queue is empty. It polls instead of awaiting `recv`, so that stopping
-/// never cancels a receive: the stop is only given after every sender finished.
+/// never cancels a receive: the stop is only given after every sender finished. With a
+/// `formatter`, the lines are formatted there as background work (batches of the frames
+/// found at each poll), in order, instead of on this task's thread.
 pub fn spawn_logger(
     endpoint: VirtualEndpoint,
     iface: &'static str,
     path: &Path,
     stop: tokio::sync::watch::Receiver<bool>,
+    formatter: Option<Arc<PhysicsWorker>>,
 ) -> anyhow::Result<tokio::task::JoinHandle<Result<RecordStats, String>>> {
-    let mut rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
+    let rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
+    let rec = Arc::new(std::sync::Mutex::new(rec));
     Ok(tokio::spawn(async move {
+        // Short pieces of background work: a job that comes in meanwhile waits for them.
+        const BATCH_FRAMES: usize = 64;
+        let mut batch = Vec::with_capacity(BATCH_FRAMES);
         loop {
-            match endpoint.try_recv() {
-                Ok(Some(rx)) => log_frame(&mut rec, iface, &rx),
-                Ok(None) if *stop.borrow() => break,
-                Ok(None) => tokio::time::sleep(std::time::Duration::from_micros(200)).await,
+            let next = endpoint.try_recv();
+            let idle = matches!(next, Ok(None));
+            match next {
+                Ok(Some(rx)) => batch.push(rx),
+                Ok(None) => {}
                 Err(e) if e.is_transient() => continue,
                 Err(e) => return Err(e.to_string()),
             }
+            if !batch.is_empty() && (idle || batch.len() >= BATCH_FRAMES) {
+                let frames = std::mem::replace(&mut batch, Vec::with_capacity(BATCH_FRAMES));
+                let write = {
+                    let rec = rec.clone();
+                    move || {
+                        let mut r = lock(&rec);
+                        for rx in &frames {
+                            log_frame(&mut r, iface, rx);
+                        }
+                    }
+                };
+                match &formatter {
+                    Some(w) => w.background(write),
+                    None => write(),
+                }
+            }
+            if idle {
+                if *stop.borrow() {
+                    break;
+                }
+                tokio::time::sleep(std::time::Duration::from_micros(200)).await;
+            }
+        }
+        if let Some(w) = &formatter {
+            w.wait_background();
         }
         // Frames the endpoint's queue could not hold never reached the log: dropped too.
         let overflowed = endpoint.stats().rx_overflows;
-        rec.finish()
+        let finished = lock(&rec).finish();
+        finished
             .map(|s| RecordStats {
                 dropped: s.dropped + overflowed,
                 ..s
