@@ -28,18 +28,34 @@ pub const SPIN: Duration = Duration::from_micros(300);
 
 type Task = Box<dyn FnOnce() + Send>;
 
-/// Jobs first, then background work, each in submission order.
+/// Jobs first, then background work, each in submission order. Background work becomes
+/// runnable only once a job has finished after it was queued (or the worker found nothing
+/// else to do for a whole spin): queued while the host computes, just before the host's
+/// SYNC sends the next job, it would delay that job; run after it, it fills the host's
+/// turn instead.
 #[derive(Default)]
 struct Tasks {
     jobs: VecDeque<Task>,
     background: VecDeque<Task>,
+    /// How many of `background`'s first items may run.
+    runnable: usize,
 }
 
 impl Tasks {
-    fn next(&mut self) -> Option<Task> {
-        self.jobs
-            .pop_front()
-            .or_else(|| self.background.pop_front())
+    /// The next task to run, and whether it is a job.
+    fn next(&mut self) -> Option<(Task, bool)> {
+        if let Some(job) = self.jobs.pop_front() {
+            return Some((job, true));
+        }
+        if self.runnable == 0 {
+            return None;
+        }
+        self.runnable -= 1;
+        self.background.pop_front().map(|t| (t, false))
+    }
+
+    fn release_background(&mut self) {
+        self.runnable = self.background.len();
     }
 
     fn is_empty(&self) -> bool {
@@ -120,9 +136,9 @@ impl PhysicsWorker {
     }
 
     /// Queue `f` behind every job: work off the critical path (formatting logs) that fills
-    /// the worker's waits. Keep each piece short (microseconds): a job that comes while it
-    /// runs waits for it. Background work runs in submission order; dropping the worker
-    /// runs what is queued.
+    /// the worker's waits. It runs after the next job (see [`Tasks`]); keep each piece
+    /// short (microseconds): a job that comes while it runs waits for it. Background work
+    /// runs in submission order; dropping the worker runs what is queued.
     pub fn background(&self, f: impl FnOnce() + Send + 'static) {
         self.push(Box::new(f), true);
     }
@@ -133,6 +149,7 @@ impl PhysicsWorker {
         self.background(move || {
             let _ = tx.send(());
         });
+        lock(&self.queue.tasks).release_background();
         // The worker runs it unless its thread died, and then the sender is dropped: both
         // end the wait.
         let _ = rx.recv();
@@ -170,21 +187,28 @@ impl Drop for PhysicsWorker {
 fn serve(q: &Queue) {
     loop {
         let next = lock(&q.tasks).next();
-        if let Some(task) = next {
+        if let Some((task, job)) = next {
             task();
+            if job {
+                lock(&q.tasks).release_background();
+            }
             continue;
         }
-        // Nothing queued: clear `pending` (under the lock, so that a push cannot be lost
+        // Nothing to run: clear `pending` (under the lock, so that a push cannot be lost
         // between the check and the clear), then spin on it, then sleep.
         {
-            let tasks = lock(&q.tasks);
-            if !tasks.is_empty() {
+            let mut tasks = lock(&q.tasks);
+            if q.shutdown.load(Ordering::Acquire) {
+                if tasks.is_empty() {
+                    return;
+                }
+                tasks.release_background();
+                continue;
+            }
+            if !tasks.jobs.is_empty() {
                 continue;
             }
             q.pending.store(false, Ordering::Release);
-        }
-        if q.shutdown.load(Ordering::Acquire) {
-            return;
         }
         let spin_end = Instant::now() + SPIN;
         while !q.pending.load(Ordering::Acquire) && Instant::now() < spin_end {
@@ -192,6 +216,14 @@ fn serve(q: &Queue) {
         }
         if q.pending.load(Ordering::Acquire) {
             continue;
+        }
+        {
+            // A whole spin without a job: run the background work before sleeping.
+            let mut tasks = lock(&q.tasks);
+            if !tasks.background.is_empty() {
+                tasks.release_background();
+                continue;
+            }
         }
         q.sleeping.store(true, Ordering::SeqCst);
         // Re-check after announcing the sleep: a submitter that pushed before it saw
@@ -332,6 +364,16 @@ mod tests {
         let log = log.lock().unwrap();
         assert_eq!(log[0], -1, "a job goes before queued background work");
         assert_eq!(log[1..], (0..50).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn background_work_runs_without_a_job_once_the_worker_spun_idle() {
+        let w = PhysicsWorker::start("test-worker").unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        w.background(move || tx.send(()).unwrap());
+        // No job comes to release it: the worker's idle spin (300 µs) does.
+        rx.recv_timeout(Duration::from_secs(5))
+            .expect("background work ran without a job");
     }
 
     #[test]
