@@ -12,7 +12,10 @@
 //!   run stops with [`SimError::NoPeriod`]. The output is a function of the input frame
 //!   sequence alone: same frames in, same frames out, bit for bit. Note that nothing
 //!   happens on the sim side between SYNCs — a host that expects heartbeats before it
-//!   starts SYNC must not use lock-step.
+//!   starts SYNC must not use lock-step. With [`RunOptions::whole_answers`] the SYNC's
+//!   TPDOs wait until the physics has run and go out with what it queued: a host in the
+//!   same process then never sees half an answer, which lets [`run_on_worker`] run the
+//!   physics on another thread without changing a frame.
 //! - [`Mode::RealTime`]: simulated time follows the wall clock (tokio's clock, so paused
 //!   test runtimes work too). Every [`RunOptions::slice`] the rig runs up to now; a frame
 //!   that arrives is handled after running the rig up to its arrival. After each slice the
