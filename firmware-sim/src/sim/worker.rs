@@ -136,7 +136,8 @@ impl PhysicsWorker {
     }
 
     /// Queue `f` behind every job: work off the critical path (formatting logs) that fills
-    /// the worker's waits. It runs after the next job (see [`Tasks`]); keep each piece
+    /// the worker's waits. It runs once the next job has ended (or the worker idled for a
+    /// spin): queued just before a job, it would delay it. Keep each piece
     /// short (microseconds): a job that comes while it runs waits for it. Background work
     /// runs in submission order; dropping the worker runs what is queued.
     pub fn background(&self, f: impl FnOnce() + Send + 'static) {
