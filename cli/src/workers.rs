@@ -186,6 +186,7 @@ pub fn spawn_logger(
         // Short pieces of background work: a job that comes in meanwhile waits for them.
         const BATCH_FRAMES: usize = 64;
         let mut batch = Vec::with_capacity(BATCH_FRAMES);
+        let mut failed = None;
         loop {
             let next = endpoint.try_recv();
             let idle = matches!(next, Ok(None));
@@ -193,9 +194,11 @@ pub fn spawn_logger(
                 Ok(Some(rx)) => batch.push(rx),
                 Ok(None) => {}
                 Err(e) if e.is_transient() => continue,
-                Err(e) => return Err(e.to_string()),
+                // What was received before the failure is still written.
+                Err(e) => failed = Some(e.to_string()),
             }
-            if !batch.is_empty() && (idle || batch.len() >= BATCH_FRAMES) {
+            let last = failed.is_some();
+            if !batch.is_empty() && (idle || last || batch.len() >= BATCH_FRAMES) {
                 let frames = std::mem::replace(&mut batch, Vec::with_capacity(BATCH_FRAMES));
                 let write = {
                     let rec = rec.clone();
@@ -211,6 +214,9 @@ pub fn spawn_logger(
                     None => write(),
                 }
             }
+            if last {
+                break;
+            }
             if idle {
                 if *stop.borrow() {
                     break;
@@ -220,6 +226,9 @@ pub fn spawn_logger(
         }
         if let Some(w) = &formatter {
             w.wait_background();
+        }
+        if let Some(e) = failed {
+            return Err(e);
         }
         // Frames the endpoint's queue could not hold never reached the log: dropped too.
         let overflowed = endpoint.stats().rx_overflows;

@@ -77,6 +77,8 @@ struct Queue {
     /// The worker is parked (or about to): a submitter must unpark it.
     sleeping: AtomicBool,
     shutdown: AtomicBool,
+    /// The first panic of a piece of background work, for [`PhysicsWorker::wait_background`].
+    background_panic: Mutex<Option<Box<dyn std::any::Any + Send>>>,
 }
 
 /// The worker thread. Dropping it finishes the queued jobs and joins the thread.
@@ -99,6 +101,7 @@ impl PhysicsWorker {
             pending: AtomicBool::new(false),
             sleeping: AtomicBool::new(false),
             shutdown: AtomicBool::new(false),
+            background_panic: Mutex::new(None),
         });
         let q = queue.clone();
         let thread = thread::Builder::new()
@@ -140,20 +143,37 @@ impl PhysicsWorker {
     /// spin): queued just before a job, it would delay it. Keep each piece
     /// short (microseconds): a job that comes while it runs waits for it. Background work
     /// runs in submission order; dropping the worker runs what is queued.
+    /// A piece that panics does not stop the worker: its panic is kept and raised again
+    /// by the next [`Self::wait_background`].
     pub fn background(&self, f: impl FnOnce() + Send + 'static) {
-        self.push(Box::new(f), true);
+        let q = self.queue.clone();
+        self.push(
+            Box::new(move || {
+                if let Err(panic) = catch_unwind(AssertUnwindSafe(f)) {
+                    lock(&q.background_panic).get_or_insert(panic);
+                }
+            }),
+            true,
+        );
     }
 
-    /// Block until every piece of background work queued before this call has run.
+    /// Block until every piece of background work queued before this call has run; the
+    /// first panic of one since the last call is raised again here.
     pub fn wait_background(&self) {
         let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
-        self.background(move || {
-            let _ = tx.send(());
-        });
+        self.push(
+            Box::new(move || {
+                let _ = tx.send(());
+            }),
+            true,
+        );
         lock(&self.queue.tasks).release_background();
         // The worker runs it unless its thread died, and then the sender is dropped: both
         // end the wait.
         let _ = rx.recv();
+        if let Some(panic) = lock(&self.queue.background_panic).take() {
+            std::panic::resume_unwind(panic);
+        }
     }
 
     fn push(&self, task: Task, background: bool) {
@@ -375,6 +395,17 @@ mod tests {
         // No job comes to release it: the worker's idle spin (300 µs) does.
         rx.recv_timeout(Duration::from_secs(5))
             .expect("background work ran without a job");
+    }
+
+    #[test]
+    fn a_panicking_piece_of_background_work_is_raised_by_the_wait_and_the_worker_goes_on() {
+        let w = PhysicsWorker::start("test-worker").unwrap();
+        w.background(|| panic!("format bug"));
+        let caught = std::panic::catch_unwind(AssertUnwindSafe(|| w.wait_background()));
+        let payload = caught.unwrap_err();
+        assert_eq!(payload.downcast_ref::<&str>(), Some(&"format bug"));
+        assert_eq!(block_on(w.run(|| 3)).unwrap(), 3);
+        w.wait_background(); // raised once, not again
     }
 
     #[test]
