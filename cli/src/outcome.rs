@@ -142,6 +142,8 @@ pub struct Speed {
     pub wall_s: f64,
     /// `simulated_s / wall_s`.
     pub real_time_factor: f64,
+    /// Whether the follower's physics ran on a worker thread (`--physics-worker`).
+    pub physics_worker: bool,
 }
 
 impl Summary {

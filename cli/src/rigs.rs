@@ -431,6 +431,7 @@ pub async fn demo(
         simulated_s,
         wall_s,
         real_time_factor: simulated_s / wall_s.max(1e-9),
+        physics_worker: physics_worker.is_some(),
     });
     if let Some(report) = report {
         let bus_fig = |name: &str, bus: &VirtualBus, log: RecordStats| {
@@ -458,8 +459,13 @@ pub async fn demo(
         experiment::write_metrics(&out.join("timing.json"), &metrics.experiment.timing)
             .map_err(Failure::Run)?;
         print_summary(&metrics.experiment, &metrics.simulators, &out);
+        let threads = if physics_worker.is_some() {
+            "the follower's physics on a worker thread"
+        } else {
+            "one thread"
+        };
         println!(
-            "simulated {simulated_s:.1} s in {wall_s:.2} s wall: {:.1}x real time (summary.json `speed`)",
+            "simulated {simulated_s:.1} s in {wall_s:.2} s wall: {:.1}x real time, {threads} (summary.json `speed`)",
             simulated_s / wall_s.max(1e-9)
         );
     }
