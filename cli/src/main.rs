@@ -10,6 +10,7 @@
 
 mod busload;
 mod config;
+mod deferred;
 mod experiment;
 mod observer;
 mod outcome;

@@ -2,28 +2,14 @@
 //! flag and the answer to a control-loop overrun.
 
 use std::path::Path;
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::Arc;
 
+use crate::deferred::DeferredRecorder;
 use indicatif::{ProgressBar, ProgressStyle};
 use tether_firmware_sim::sim::worker::PhysicsWorker;
 use tether_host::run::{AxisCurrents, Observer, Overrun, OverrunPolicy};
 use tether_host::telemetry::{RecordError, RecordStats, Recorder};
 use tether_host::teleop::{CycleRecord, Feedback, Phase, Setpoints};
-
-/// Where rows are formatted: here, in the control loop, or as background work on the
-/// physics worker, in the time it waits for the next SYNC (off the demo's critical path).
-enum Sink {
-    Here(Recorder),
-    Worker {
-        recorder: Arc<Mutex<Recorder>>,
-        worker: Arc<PhysicsWorker>,
-    },
-}
-
-fn lock(m: &Mutex<Recorder>) -> MutexGuard<'_, Recorder> {
-    // A panic while a row was recorded leaves the recorder as it was between two lines.
-    m.lock().unwrap_or_else(|p| p.into_inner())
-}
 
 /// One cycle's telemetry, unformatted.
 #[derive(Clone, Copy, Debug)]
@@ -92,7 +78,8 @@ impl Row {
 
 /// Writes one CSV row per cycle and drives the progress bar.
 pub struct TelemetryObserver {
-    sink: Sink,
+    /// Rows are formatted on the demo's physics worker when there is one.
+    recorder: DeferredRecorder,
     progress: ProgressBar,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     overrun: OverrunPolicy,
@@ -136,13 +123,7 @@ impl TelemetryObserver {
         formatter: Option<Arc<PhysicsWorker>>,
     ) -> Result<Self, RecordError> {
         let recorder = Recorder::create(path, &[header()], 1 << 16)?;
-        let sink = match formatter {
-            Some(worker) => Sink::Worker {
-                recorder: Arc::new(Mutex::new(recorder)),
-                worker,
-            },
-            None => Sink::Here(recorder),
-        };
+        let recorder = DeferredRecorder::new(recorder, formatter);
         let progress = if show_progress {
             let pb = ProgressBar::new(total_cycles);
             pb.set_style(
@@ -156,7 +137,7 @@ impl TelemetryObserver {
             ProgressBar::hidden()
         };
         Ok(TelemetryObserver {
-            sink,
+            recorder,
             progress,
             stop,
             overrun,
@@ -172,14 +153,7 @@ impl TelemetryObserver {
     /// Flush and close the file; returns the line counts.
     pub fn finish(&mut self) -> Result<RecordStats, RecordError> {
         self.progress.finish_and_clear();
-        match &mut self.sink {
-            Sink::Here(r) => r.finish(),
-            Sink::Worker { recorder, worker } => {
-                // Every row queued so far is recorded before the file closes.
-                worker.wait_background();
-                lock(recorder).finish()
-            }
-        }
+        self.recorder.finish()
     }
 }
 
@@ -193,16 +167,7 @@ impl Observer for TelemetryObserver {
         i: &AxisCurrents,
     ) {
         let row = Row::new(phase, fb, sp, rec, i);
-        match &mut self.sink {
-            Sink::Here(r) => r.record(row.line()),
-            Sink::Worker { recorder, worker } => {
-                let recorder = recorder.clone();
-                worker.background(move || {
-                    let line = row.line();
-                    lock(&recorder).record(line);
-                });
-            }
-        }
+        self.recorder.write(move |r| r.record(row.line()));
         self.progress.inc(1);
         if self.progress.position().is_multiple_of(500) {
             self.progress.set_message(match phase {

@@ -14,6 +14,8 @@ use tether_firmware_sim::sim::runner::{self, Mode as SimMode, RunOptions, Runner
 use tether_firmware_sim::sim::worker::PhysicsWorker;
 use tether_hal::Instant;
 use tether_host::telemetry::{candump_line, RecordStats, Recorder};
+
+use crate::deferred::DeferredRecorder;
 use tether_models::plant::Plant;
 
 use crate::outcome::{join_error, SimSummary};
@@ -145,11 +147,6 @@ pub fn spawn_sim<P: Plant + Send + 'static>(
     })
 }
 
-fn lock(r: &std::sync::Mutex<Recorder>) -> std::sync::MutexGuard<'_, Recorder> {
-    // Poisoned only by a panic between two lines: the recorder is consistent.
-    r.lock().unwrap_or_else(|p| p.into_inner())
-}
-
 fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
     use tether_hal::can::Frame as _;
     let f = &rx.frame;
@@ -181,7 +178,7 @@ pub fn spawn_logger(
     formatter: Option<Arc<PhysicsWorker>>,
 ) -> anyhow::Result<tokio::task::JoinHandle<Result<RecordStats, String>>> {
     let rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
-    let rec = Arc::new(std::sync::Mutex::new(rec));
+    let rec = DeferredRecorder::new(rec, formatter);
     Ok(tokio::spawn(async move {
         // Short pieces of background work: a job that comes in meanwhile waits for them.
         const BATCH_FRAMES: usize = 64;
@@ -200,19 +197,11 @@ pub fn spawn_logger(
             let last = failed.is_some();
             if !batch.is_empty() && (idle || last || batch.len() >= BATCH_FRAMES) {
                 let frames = std::mem::replace(&mut batch, Vec::with_capacity(BATCH_FRAMES));
-                let write = {
-                    let rec = rec.clone();
-                    move || {
-                        let mut r = lock(&rec);
-                        for rx in &frames {
-                            log_frame(&mut r, iface, rx);
-                        }
+                rec.write(move |r| {
+                    for rx in &frames {
+                        log_frame(r, iface, rx);
                     }
-                };
-                match &formatter {
-                    Some(w) => w.background(write),
-                    None => write(),
-                }
+                });
             }
             if last {
                 break;
@@ -224,15 +213,12 @@ pub fn spawn_logger(
                 tokio::time::sleep(std::time::Duration::from_micros(200)).await;
             }
         }
-        if let Some(w) = &formatter {
-            w.wait_background();
-        }
+        let finished = rec.finish();
         if let Some(e) = failed {
             return Err(e);
         }
         // Frames the endpoint's queue could not hold never reached the log: dropped too.
         let overflowed = endpoint.stats().rx_overflows;
-        let finished = lock(&rec).finish();
         finished
             .map(|s| RecordStats {
                 dropped: s.dropped + overflowed,
