@@ -333,7 +333,9 @@ impl SyncWork {
     }
 }
 
-/// Pending once (re-scheduled at once, behind the tasks already ready), then ready.
+/// Pending once (re-scheduled at once, behind the tasks already ready), then ready. Not
+/// `tokio::task::yield_now`: that defers the task until after the runtime has polled its
+/// I/O driver, a system call per SYNC.
 struct YieldOnce(bool);
 
 impl Future for YieldOnce {
