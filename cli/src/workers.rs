@@ -116,9 +116,9 @@ pub fn spawn_sim<P: Plant + Send + 'static>(
         opts.clock = Some(clock.clone());
         opts.drop_rate = drop_rate;
         opts.drop_seed = drop_seed;
-        // Both rigs and the host share this process: whole answers keep the frames the
-        // same whichever thread runs which rig's physics.
-        opts.whole_answers = true;
+        // Both rigs and the host share this process: holding the physics' frames until the
+        // next SYNC keeps the frames the same whichever thread runs which rig's physics.
+        opts.events_at_next_sync = true;
         let mut stop = stop;
         let injected = async move {
             let Some(t) = panic_at else {

@@ -137,28 +137,104 @@ fn rt() -> tokio::runtime::Runtime {
 }
 
 /// Bring-up with 0x1006 = `period_us`, leg 2 in CSV at 700 rad/s, then `cycles` SYNCs.
+async fn script(host: &mut Host, period_us: u32, cycles: usize) {
+    host.boot_ups().await;
+    for id in 1..=6 {
+        host.sdo_write(id, 0x1006, 0, &period_us.to_le_bytes())
+            .await;
+    }
+    host.master.nmt(NmtCommand::Start, Target::All);
+    host.flush().await;
+    host.sdo_write(2, 0x6060, 0, &[9]).await;
+    for cw in [0x06u16, 0x07, 0x0F] {
+        host.sdo_write(2, 0x6040, 0, &cw.to_le_bytes()).await;
+    }
+    let v = (700.0 * 4096.0 / std::f64::consts::TAU) as i32;
+    host.sdo_write(2, 0x60FF, 0, &v.to_le_bytes()).await;
+    for _ in 0..cycles {
+        host.sync_cycle().await;
+    }
+}
+
+/// [`script`] against the runner on its own thread (default options).
 fn scripted_run(period_us: u32, cycles: usize) -> (Vec<(u16, Vec<u8>)>, SimReport) {
     let Setup { mut host, sim } = setup(|_| {});
-    rt().block_on(async {
-        host.boot_ups().await;
-        for id in 1..=6 {
-            host.sdo_write(id, 0x1006, 0, &period_us.to_le_bytes())
-                .await;
-        }
-        host.master.nmt(NmtCommand::Start, Target::All);
-        host.flush().await;
-        host.sdo_write(2, 0x6060, 0, &[9]).await;
-        for cw in [0x06u16, 0x07, 0x0F] {
-            host.sdo_write(2, 0x6040, 0, &cw.to_le_bytes()).await;
-        }
-        let v = (700.0 * 4096.0 / std::f64::consts::TAU) as i32;
-        host.sdo_write(2, 0x60FF, 0, &v.to_le_bytes()).await;
-        for _ in 0..cycles {
-            host.sync_cycle().await;
-        }
-    });
+    rt().block_on(script(&mut host, period_us, cycles));
     let report = sim.stop().unwrap();
     (host.log, report)
+}
+
+/// Every frame on the bus, the host's too: id, data, time stamp in µs.
+type BusLog = Vec<(u16, Vec<u8>, u64)>;
+
+/// [`script`] with [`RunOptions::events_at_next_sync`], the runner a task on the host's
+/// thread (as in `tether demo`), its physics on a [`PhysicsWorker`] or inline. Also
+/// returns what a monitor on the bus saw.
+fn scripted_run_deferred(
+    worker: bool,
+    period_us: u32,
+    cycles: usize,
+) -> (Vec<(u16, Vec<u8>)>, BusLog, SimReport) {
+    use std::sync::Arc;
+    use tether_drivers::virtual_bus::EndpointConfig;
+    use tether_firmware_sim::sim::worker::PhysicsWorker;
+    let clock = ManualClock::new(Instant::ZERO);
+    let bus = VirtualBus::builder("leader").clock(clock.clone()).build();
+    let sim_ep = bus.endpoint("sim");
+    let monitor = bus.endpoint_with(
+        "monitor",
+        EndpointConfig {
+            queue_capacity: Some(1 << 16),
+            ..EndpointConfig::default()
+        },
+    );
+    let mut host = Host::new(bus.endpoint("host"), clock.clone());
+    let worker = worker.then(|| Arc::new(PhysicsWorker::start("test-physics").unwrap()));
+    let report = rt().block_on(async {
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let sim = tokio::spawn(async move {
+            let mut opts = RunOptions::new(Mode::LockStep);
+            opts.clock = Some(clock);
+            opts.events_at_next_sync = true;
+            let stop = async {
+                let _ = stop_rx.await;
+            };
+            let (rig, stats, r) = match worker {
+                Some(w) => {
+                    runner::run_on_worker(Box::new(leader()), &sim_ep, &mut opts, stop, &w).await
+                }
+                None => {
+                    let mut rig = Box::new(leader());
+                    let (stats, r) =
+                        runner::run_with_stats(&mut rig, &sim_ep, &mut opts, stop).await;
+                    (rig, stats, r)
+                }
+            };
+            r.unwrap();
+            SimReport {
+                rig: rig.stats(),
+                runner: stats,
+                sim_time: rig.time(),
+            }
+        });
+        script(&mut host, period_us, cycles).await;
+        stop_tx.send(()).unwrap();
+        sim.await.unwrap()
+    });
+    let mut seen = Vec::new();
+    while let Some(rx) = monitor.try_recv().unwrap() {
+        seen.push((
+            raw_id(&rx.frame),
+            rx.frame.data().to_vec(),
+            rx.timestamp.as_nanos() / 1000,
+        ));
+    }
+    assert_eq!(
+        monitor.stats().rx_overflows,
+        0,
+        "the monitor saw every frame"
+    );
+    (host.log, seen, report)
 }
 
 #[test]
@@ -180,6 +256,70 @@ fn lock_step_runs_give_identical_frame_logs() {
         "{:?}",
         report_a.rig
     );
+}
+
+#[test]
+fn events_at_the_next_sync_keep_what_the_host_reads_and_fix_the_bus_order() {
+    let (host_default, report_default) = scripted_run(1000, 300);
+    let (host_inline, bus_inline, report_inline) = scripted_run_deferred(false, 1000, 300);
+    let (host_worker, bus_worker, report_worker) = scripted_run_deferred(true, 1000, 300);
+    // The host reads the same frames in the same order: it stops reading once a cycle's
+    // TPDOs are in, so the physics' frames waited for the next cycle anyway.
+    assert_eq!(host_inline, host_default);
+    assert_eq!(
+        report_inline.rig, report_default.rig,
+        "same physics, bit for bit"
+    );
+    // Inline or on the worker: the same bus, frame for frame and stamp for stamp.
+    assert_eq!(host_worker, host_inline);
+    assert_eq!(bus_worker, bus_inline);
+    assert_eq!(report_worker, report_inline);
+    // Every heartbeat and EMCY is sent just after a SYNC (behind the held frames before
+    // it), stamped with the SYNC's time, before that SYNC's TPDOs: never between the
+    // host's RPDOs and its SYNC, which is where the race was.
+    let mut checked = 0;
+    // Bring-up (SDO requests, no SYNC yet) is over once the first SYNC is out.
+    let first_sync_us = bus_inline.iter().find(|f| f.0 == 0x080).expect("SYNCs").2;
+    let in_bring_up = |t: u64| t <= first_sync_us;
+    let is_event = |id: u16| matches!(id, 0x081..=0x0FF | 0x701..=0x77F);
+    let stop_flush_from = bus_inline
+        .iter()
+        .rposition(|f| !is_event(f.0))
+        .expect("frames")
+        + 1;
+    for (i, (id, _, t)) in bus_inline.iter().enumerate() {
+        if !is_event(*id) {
+            continue;
+        }
+        let before = bus_inline[..i].iter().rev().find(|f| !is_event(f.0));
+        match before {
+            // Boot-ups, before anything else; answers to SDO requests in bring-up.
+            None => {}
+            Some((0x080, _, sync_t)) => {
+                assert_eq!(sync_t, t, "stamped with the SYNC's time");
+                checked += 1;
+            }
+            Some((0x600..=0x67F, _, _)) if in_bring_up(*t) => {}
+            // What the last physics run queued goes out when the run stops.
+            Some(_) if i >= stop_flush_from => {}
+            Some(other) => panic!("frame {i} ({id:03X} at {t} µs) follows {other:?}"),
+        }
+    }
+    let operational_heartbeats = bus_inline
+        .iter()
+        .filter(|(id, d, _)| (0x701..=0x706).contains(id) && d == &[0x05])
+        .count();
+    assert_eq!(
+        operational_heartbeats,
+        6 * 3,
+        "at 100, 200 and 300 ms (at the stop)"
+    );
+    assert!(
+        checked >= 6 * 2,
+        "{checked} heartbeats right after their SYNC"
+    );
+    let stamps_monotonic = bus_inline.windows(2).all(|w| w[0].2 <= w[1].2);
+    assert!(stamps_monotonic, "time stamps never go back");
 }
 
 #[test]

@@ -12,10 +12,10 @@
 //!   run stops with [`SimError::NoPeriod`]. The output is a function of the input frame
 //!   sequence alone: same frames in, same frames out, bit for bit. Note that nothing
 //!   happens on the sim side between SYNCs — a host that expects heartbeats before it
-//!   starts SYNC must not use lock-step. With [`RunOptions::whole_answers`] the SYNC's
-//!   TPDOs wait until the physics has run and go out with what it queued: a host in the
-//!   same process then never sees half an answer, which lets [`run_on_worker`] run the
-//!   physics on another thread without changing a frame.
+//!   starts SYNC must not use lock-step. With [`RunOptions::events_at_next_sync`] what
+//!   the physics queues waits for the next SYNC: the frames on the bus and their order
+//!   then depend on the frames received alone, never on how long the physics took, which
+//!   lets [`run_on_worker`] run the physics on another thread while the host computes.
 //! - [`Mode::RealTime`]: simulated time follows the wall clock (tokio's clock, so paused
 //!   test runtimes work too). Every [`RunOptions::slice`] the rig runs up to now; a frame
 //!   that arrives is handled after running the rig up to its arrival. After each slice the
@@ -112,13 +112,19 @@ pub struct RunOptions {
     pub clock: Option<ManualClock>,
     /// Where [`RunnerEvent`]s go (`None`: nowhere).
     pub events: Option<EventSink>,
-    /// Lock-step: send a SYNC's answer (the TPDOs sampled at the SYNC) only once the
-    /// physics has run to the next SYNC, together with what that run queued, and let the
-    /// other tasks of this thread start first. For several rigs and a host on one process:
-    /// the host never sees half an answer, so the frames and their order do not depend on
-    /// which thread ran which physics when ([`run_on_worker`]). Off by default: across
-    /// processes, sending the TPDOs first lets the host compute while the physics runs.
-    pub whole_answers: bool,
+    /// Lock-step: what the physics queues between two SYNCs (heartbeats, EMCYs, event
+    /// TPDOs) is sent when the next SYNC arrives, just before that SYNC's answer (or
+    /// before the rig's reply to any other frame, or when the run stops), instead of as
+    /// soon as the physics has run. The SYNC's answer (the TPDOs sampled at it) still goes
+    /// out at once, before the physics runs, so the host computes meanwhile. For rigs and a
+    /// host in one process: a host that answers a SYNC's TPDOs with its RPDOs and the next
+    /// SYNC can no longer race the physics' frames, so the frames and their order depend
+    /// on the frames received alone, whichever thread runs which physics
+    /// ([`run_on_worker`]). Those frames reach the host one SYNC later, still before the
+    /// next answer and with the same time stamps; a lock-step host reads them there
+    /// anyway, because it stops reading once a cycle's answers are in. Off by default:
+    /// across processes there is no race to remove.
+    pub events_at_next_sync: bool,
 }
 
 impl RunOptions {
@@ -135,7 +141,7 @@ impl RunOptions {
             max_lag: None,
             clock: None,
             events: None,
-            whole_answers: false,
+            events_at_next_sync: false,
         }
     }
 }
@@ -287,12 +293,10 @@ enum Home<'a, P: Plant> {
 
 const AWAY: &str = "the rig is away only while the loop awaits the physics worker";
 
-/// Hands a boxed rig and a SYNC's work to a worker; gives both back (or the job's panic).
+/// Hands a boxed rig and its physics up to an instant to a worker; gives both back (or
+/// the job's panic).
 type Offload<'a, P> = Box<
-    dyn Fn(Box<SimRig<P>>, SyncWork, CanAnyFrame, Instant) -> Job<(Box<SimRig<P>>, SyncWork)>
-        + Send
-        + Sync
-        + 'a,
+    dyn Fn(Box<SimRig<P>>, Physics, Instant) -> Job<(Box<SimRig<P>>, Physics)> + Send + Sync + 'a,
 >;
 
 struct Loop<'a, P: Plant, B: CanBus> {
@@ -304,32 +308,25 @@ struct Loop<'a, P: Plant, B: CanBus> {
     drop_in: Drops,
     drop_out: Drops,
     last_warning: Option<tokio::time::Instant>,
-    /// Whole-answer lock-step's buffers, kept for their capacity.
-    work: SyncWork,
-}
-
-/// What a SYNC sets off in whole-answer lock-step ([`RunOptions::whole_answers`]): the
-/// rig takes the SYNC (its drives sample and queue their TPDOs: the answer), runs to the
-/// next SYNC, and what that queued (heartbeats, EMCYs, event TPDOs) is kept apart. The
-/// buffers travel with the rig to the worker and back.
-#[derive(Debug, Default)]
-struct SyncWork {
+    /// [`RunOptions::events_at_next_sync`]: the frames of the last physics run, not sent yet.
+    held: Physics,
+    /// A SYNC's answer, sent at once (a buffer kept for its capacity).
     answer: Vec<CanAnyFrame>,
-    after: Vec<CanAnyFrame>,
 }
 
-impl SyncWork {
-    fn run<P: Plant>(&mut self, rig: &mut SimRig<P>, sync: &CanAnyFrame, until: Instant) {
-        self.answer.clear();
-        self.after.clear();
-        rig.handle_frame(sync);
-        while let Some(f) = rig.poll_transmit::<CanAnyFrame>() {
-            self.answer.push(f);
-        }
+/// A rig's physics from one SYNC to the next with [`RunOptions::events_at_next_sync`]:
+/// what it queued (heartbeats, EMCYs, event TPDOs) is kept until the next SYNC. Travels
+/// with the rig to the worker and back.
+#[derive(Debug, Default)]
+struct Physics {
+    queued: Vec<CanAnyFrame>,
+}
+
+impl Physics {
+    fn run<P: Plant>(&mut self, rig: &mut SimRig<P>, until: Instant) {
         rig.advance_to(until);
-        while let Some(f) = rig.poll_transmit::<CanAnyFrame>() {
-            self.after.push(f);
-        }
+        self.queued
+            .extend(std::iter::from_fn(|| rig.poll_transmit::<CanAnyFrame>()));
     }
 }
 
@@ -368,16 +365,16 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         }
     }
 
-    /// A SYNC's whole work ([`SyncWork`]): here, or on the physics worker while this task
-    /// yields (other tasks of this thread run meanwhile, the other rig's physics among
-    /// them).
-    async fn sync_work(&mut self, work: &mut SyncWork, sync: &CanAnyFrame, until: Instant) {
+    /// The physics up to `until` ([`Physics`]): here, or on the physics worker while this
+    /// task yields (other tasks of this thread run meanwhile: the host, the other rig).
+    async fn physics(&mut self, until: Instant) {
+        let mut held = std::mem::take(&mut self.held);
         if let (Some(offload), Home::Boxed(slot)) = (&self.offload, &mut self.home) {
             let rig = slot.take().expect(AWAY);
-            match offload(rig, std::mem::take(work), *sync, until).await {
+            match offload(rig, held, until).await {
                 Ok((rig, done)) => {
                     *slot = Some(rig);
-                    *work = done;
+                    held = done;
                 }
                 // As if the physics had panicked here, as it does without a worker.
                 Err(panic) => std::panic::resume_unwind(panic),
@@ -385,8 +382,25 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         } else {
             // A rig that hands its physics to a worker may be next in line: let it start.
             YieldOnce(false).await;
-            work.run(self.rig(), sync, until);
+            held.run(self.rig(), until);
         }
+        self.held = held;
+    }
+
+    /// [`RunOptions::events_at_next_sync`]: send what the last physics run queued, stamped
+    /// with the rig's time (the SYNC it ran to).
+    async fn send_held(&mut self) -> Result<(), SimError> {
+        if self.held.queued.is_empty() {
+            return Ok(());
+        }
+        if let Some(c) = &self.opts.clock {
+            c.set(self.rig_ref().time());
+        }
+        let held = std::mem::take(&mut self.held.queued);
+        let sent = self.send_all(&held).await;
+        self.held.queued = held;
+        self.held.queued.clear();
+        sent
     }
 
     async fn flush(&mut self) -> Result<(), SimError> {
@@ -442,10 +456,20 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
 
     async fn lock_step_frame(&mut self, f: CanAnyFrame) -> Result<(), SimError> {
         let sync = self.is_sync(&f);
-        if !(sync && self.opts.whole_answers) {
-            self.rig().handle_frame(&f);
+        let deferred = self.opts.events_at_next_sync;
+        if deferred && sync {
+            self.send_held().await?;
         }
+        self.rig().handle_frame(&f);
         if !sync {
+            if let Some(first) = deferred.then(|| self.rig().poll_transmit()).flatten() {
+                // A reply follows what the rig queued before it.
+                self.send_held().await?;
+                if let Some(c) = &self.opts.clock {
+                    c.set(self.rig_ref().time());
+                }
+                self.send(&first).await?;
+            }
             return self.flush().await;
         }
         self.stats.syncs += 1;
@@ -458,26 +482,38 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
             .ok_or_else(|| SimError::NoPeriod {
                 bus: self.bus.name().to_owned(),
             })?;
-        let sampled_at = self.rig_ref().time();
-        let until = sampled_at + period;
-        if !self.opts.whole_answers {
+        let until = self.rig_ref().time() + period;
+        if !deferred {
             self.flush().await?;
             self.rig().advance_to(until);
             return self.flush().await;
         }
-        let mut work = std::mem::take(&mut self.work);
-        self.sync_work(&mut work, &f, until).await;
+        let mut answer = std::mem::take(&mut self.answer);
+        answer.extend(std::iter::from_fn(|| {
+            self.rig().poll_transmit::<CanAnyFrame>()
+        }));
+        self.flush_answer(&mut answer, until).await?;
+        self.physics(until).await;
+        Ok(())
+    }
+
+    /// Send a SYNC's answer at the SYNC's time, then move the clock to `until`: the rig
+    /// is going there, and whatever is sent from now on (the host's RPDOs and next SYNC,
+    /// the held frames) is stamped there, whether or not the physics has run yet.
+    async fn flush_answer(
+        &mut self,
+        answer: &mut Vec<CanAnyFrame>,
+        until: Instant,
+    ) -> Result<(), SimError> {
         if let Some(c) = &self.opts.clock {
-            c.set(sampled_at);
+            c.set(self.rig_ref().time());
         }
-        let mut sent = self.send_all(&work.answer).await;
-        if sent.is_ok() {
-            if let Some(c) = &self.opts.clock {
-                c.set(self.rig_ref().time());
-            }
-            sent = self.send_all(&work.after).await;
+        let sent = self.send_all(answer).await;
+        answer.clear();
+        self.answer = std::mem::take(answer);
+        if let Some(c) = &self.opts.clock {
+            c.set(until);
         }
-        self.work = work;
         sent
     }
 
@@ -493,7 +529,8 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         loop {
             let r = tokio::select! {
                 biased;
-                _ = &mut stop => return Ok(()),
+                // What the last physics run queued is still news to whoever listens.
+                _ = &mut stop => return self.send_held().await,
                 r = self.bus.recv() => r,
             };
             if let Some(f) = self.receive(r)? {
@@ -609,9 +646,9 @@ pub async fn run_with_stats<P: Plant, B: CanBus>(
 
 /// [`run_with_stats`] with the rig's lock-step SYNC work on `worker`: from a SYNC to the
 /// next the rig is on the worker thread and this task yields, so that another rig on this
-/// thread runs at the same time. Sets [`RunOptions::whole_answers`]: frames are received
-/// and sent by this task, in the same order and with the same time stamps as a
-/// whole-answer run without a worker, bit for bit. Real time runs its physics here.
+/// thread runs at the same time. Sets [`RunOptions::events_at_next_sync`]: frames are
+/// received and sent by this task, in the same order and with the same time stamps as
+/// such a run without a worker, bit for bit. Real time runs its physics here.
 /// Gives the rig back.
 pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus>(
     rig: Box<SimRig<P>>,
@@ -620,13 +657,13 @@ pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus>(
     stop: impl Future<Output = ()>,
     worker: &PhysicsWorker,
 ) -> (Box<SimRig<P>>, RunnerStats, Result<(), SimError>) {
-    let offload: Offload<'_, P> = Box::new(move |mut rig, mut work, sync, until| {
+    let offload: Offload<'_, P> = Box::new(move |mut rig, mut physics, until| {
         worker.run(move || {
-            work.run(&mut rig, &sync, until);
-            (rig, work)
+            physics.run(&mut rig, until);
+            (rig, physics)
         })
     });
-    opts.whole_answers = true;
+    opts.events_at_next_sync = true;
     let mut l = Loop::new(Home::Boxed(Some(rig)), Some(offload), bus, opts);
     let r = l.serve(stop).await;
     let rig = match l.home {
@@ -652,7 +689,8 @@ impl<'a, P: Plant, B: CanBus> Loop<'a, P, B> {
             opts,
             stats: RunnerStats::default(),
             last_warning: None,
-            work: SyncWork::default(),
+            held: Physics::default(),
+            answer: Vec::new(),
         }
     }
 
