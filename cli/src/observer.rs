@@ -7,6 +7,7 @@ use std::sync::Arc;
 use crate::deferred::DeferredRecorder;
 use indicatif::{ProgressBar, ProgressStyle};
 use tether_firmware_sim::sim::worker::PhysicsWorker;
+use tether_host::fixed_decimal::push_fixed;
 use tether_host::run::{AxisCurrents, Observer, Overrun, OverrunPolicy};
 use tether_host::telemetry::{RecordError, RecordStats, Recorder};
 use tether_host::teleop::{CycleRecord, Feedback, Phase, Setpoints};
@@ -63,15 +64,27 @@ impl Row {
 
     fn line(&self) -> String {
         use std::fmt::Write as _;
+        // `push_fixed` writes what `{:.N}` writes, several times faster: a row is a piece
+        // of background work that a physics job may have to wait for.
         let mut s = String::with_capacity(1024);
-        let _ = write!(s, "{},{:.6}", self.phase, self.t_s);
-        for [a, b, c, d] in self.leader.iter().chain(&self.follower) {
-            let _ = write!(s, ",{a:.9},{b:.9},{c:.9},{d:.5}");
+        let _ = write!(s, "{},", self.phase);
+        push_fixed(&mut s, self.t_s, 6);
+        let mut field = |x: f64, decimals: usize| {
+            s.push(',');
+            push_fixed(&mut s, x, decimals);
+        };
+        for &[a, b, c, d] in self.leader.iter().chain(&self.follower) {
+            field(a, 9);
+            field(b, 9);
+            field(c, 9);
+            field(d, 5);
         }
-        for [a, b] in &self.twist {
-            let _ = write!(s, ",{a:.9},{b:.9}");
+        for &[a, b] in &self.twist {
+            field(a, 9);
+            field(b, 9);
         }
-        let _ = write!(s, ",{:.6},{:.6}", self.lambda, self.manipulability);
+        field(self.lambda, 6);
+        field(self.manipulability, 6);
         s
     }
 }

@@ -25,6 +25,7 @@ use crate::Failure;
 use tether_firmware_sim::sim::worker::PhysicsWorker;
 
 /// Both rigs' descriptions, loaded and checked.
+#[derive(Clone)]
 struct Rigs {
     leader_sim: SimRigConfig,
     follower_sim: SimRigConfig,
@@ -369,20 +370,32 @@ pub async fn demo(
         physics_worker.clone(),
     );
 
-    let host = host_part(
-        (lhost_ep, fhost_ep),
-        (leader_cfg, follower_cfg),
-        (lshared, fshared),
-        &cfg,
-        &rigs,
-        &out,
-        experiment::Settings {
+    let host = {
+        let (cfg, rigs, out) = (cfg.clone(), rigs.clone(), out.clone());
+        let settings = experiment::Settings {
             formatter: physics_worker.clone(),
             ..o.settings()
-        },
-        stop.clone(),
-    )
-    .await;
+        };
+        let stop = stop.clone();
+        tokio::spawn(async move {
+            host_part(
+                (lhost_ep, fhost_ep),
+                (leader_cfg, follower_cfg),
+                (lshared, fshared),
+                &cfg,
+                &rigs,
+                &out,
+                settings,
+                stop,
+            )
+            .await
+        })
+    };
+    let host = match host.await {
+        Ok(h) => h,
+        Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+        Err(e) => Err(anyhow!("the host task: {e}")),
+    };
     let wall_s = started.elapsed().as_secs_f64();
     let simulated_s = tether_drivers::Clock::now(&lclock).as_secs_f64();
 

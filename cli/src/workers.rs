@@ -3,7 +3,8 @@
 //! an error, or by a panic).
 
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 
 use anyhow::anyhow;
 use serde::Serialize;
@@ -165,11 +166,55 @@ fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
     ));
 }
 
+/// Frames of one bus taken off its log endpoint and written, piece by piece.
+struct LogDrain {
+    endpoint: VirtualEndpoint,
+    iface: &'static str,
+    /// Frames the queued pieces will take at most: what the endpoint holds beyond this
+    /// needs new pieces.
+    claimed: AtomicUsize,
+    /// The bus failed (not a transient error): the message.
+    failed: Mutex<Option<String>>,
+}
+
+impl LogDrain {
+    /// Up to [`LOG_PIECE_FRAMES`] frames from the endpoint into the log.
+    fn piece(&self, rec: &mut Recorder) {
+        for _ in 0..LOG_PIECE_FRAMES {
+            match self.endpoint.try_recv() {
+                Ok(Some(rx)) => log_frame(rec, self.iface, &rx),
+                Ok(None) => break,
+                Err(e) if e.is_transient() => {}
+                // What was received before the failure is written.
+                Err(e) => {
+                    self.failed
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .get_or_insert(e.to_string());
+                    break;
+                }
+            }
+        }
+        self.claimed.fetch_sub(LOG_PIECE_FRAMES, Ordering::AcqRel);
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.failed
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+    }
+}
+
+/// Frames a piece of log work takes: a physics job that comes while a piece runs waits for
+/// it, so a piece is a few microseconds.
+const LOG_PIECE_FRAMES: usize = 16;
+
 /// A task that writes every frame of `endpoint` to `path` in candump format until `stop`
 /// is set and the queue is empty. It polls instead of awaiting `recv`, so that stopping
-/// never cancels a receive: the stop is only given after every sender finished. With a
-/// `formatter`, the lines are formatted there as background work (batches of the frames
-/// found at each poll), in order, instead of on this task's thread.
+/// never cancels a receive: the stop is only given after every sender finished. The frames
+/// are taken and written in pieces of [`LOG_PIECE_FRAMES`], in order: with a `formatter`,
+/// as background work there (this task only counts what is queued), else on this task.
 pub fn spawn_logger(
     endpoint: VirtualEndpoint,
     iface: &'static str,
@@ -179,46 +224,33 @@ pub fn spawn_logger(
 ) -> anyhow::Result<tokio::task::JoinHandle<Result<RecordStats, String>>> {
     let rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
     let rec = DeferredRecorder::new(rec, formatter);
+    let drain = Arc::new(LogDrain {
+        endpoint,
+        iface,
+        claimed: AtomicUsize::new(0),
+        failed: Mutex::new(None),
+    });
     Ok(tokio::spawn(async move {
-        // Short pieces of background work: a job that comes in meanwhile waits for them.
-        const BATCH_FRAMES: usize = 64;
-        let mut batch = Vec::with_capacity(BATCH_FRAMES);
-        let mut failed = None;
         loop {
-            let next = endpoint.try_recv();
-            let idle = matches!(next, Ok(None));
-            match next {
-                Ok(Some(rx)) => batch.push(rx),
-                Ok(None) => {}
-                Err(e) if e.is_transient() => continue,
-                // What was received before the failure is still written.
-                Err(e) => failed = Some(e.to_string()),
+            let queued = drain.endpoint.queued();
+            let unclaimed = queued.saturating_sub(drain.claimed.load(Ordering::Acquire));
+            for _ in 0..unclaimed.div_ceil(LOG_PIECE_FRAMES) {
+                drain.claimed.fetch_add(LOG_PIECE_FRAMES, Ordering::AcqRel);
+                let d = drain.clone();
+                rec.write(move |r| d.piece(r));
             }
-            let last = failed.is_some();
-            if !batch.is_empty() && (idle || last || batch.len() >= BATCH_FRAMES) {
-                let frames = std::mem::replace(&mut batch, Vec::with_capacity(BATCH_FRAMES));
-                rec.write(move |r| {
-                    for rx in &frames {
-                        log_frame(r, iface, rx);
-                    }
-                });
-            }
-            if last {
+            if drain.failure().is_some() || (queued == 0 && *stop.borrow()) {
                 break;
             }
-            if idle {
-                if *stop.borrow() {
-                    break;
-                }
-                tokio::time::sleep(std::time::Duration::from_micros(200)).await;
-            }
+            tokio::time::sleep(std::time::Duration::from_micros(200)).await;
         }
+        // The pieces still queued take the last frames.
         let finished = rec.finish();
-        if let Some(e) = failed {
+        if let Some(e) = drain.failure() {
             return Err(e);
         }
         // Frames the endpoint's queue could not hold never reached the log: dropped too.
-        let overflowed = endpoint.stats().rx_overflows;
+        let overflowed = drain.endpoint.stats().rx_overflows;
         finished
             .map(|s| RecordStats {
                 dropped: s.dropped + overflowed,

@@ -5,6 +5,7 @@
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
 pub mod busload;
+pub mod fixed_decimal;
 pub mod report;
 pub mod run;
 pub mod telemetry;

@@ -203,7 +203,10 @@ fn overrun_of(
     })
 }
 
-/// What the loop reports per cycle to whoever records and shows progress.
+/// What the loop reports per cycle to whoever records and shows progress. The loop takes
+/// it as `dyn Observer + Send`, so that the loop can run as a task of its own (the demo
+/// spawns it: a spawned task is polled in turn with the simulators, where the runtime's
+/// `block_on` future waits for a whole round of them).
 pub trait Observer {
     /// One cycle done.
     fn cycle(
@@ -455,7 +458,7 @@ pub async fn run_experiment<L: ControlCycle, F: ControlCycle>(
     follower: &mut F,
     model: TeleopModel,
     plan: &RunPlan,
-    observer: &mut dyn Observer,
+    observer: &mut (dyn Observer + Send),
 ) -> Result<Experiment, RunError>
 where
     <L::Axis as ErrorType>::Error: Display,
@@ -484,7 +487,7 @@ pub async fn run_phase<L: ControlCycle, F: ControlCycle>(
     follower: &mut F,
     teleop: &mut Teleop,
     plan: &RunPlan,
-    observer: &mut dyn Observer,
+    observer: &mut (dyn Observer + Send),
 ) -> Result<Experiment, RunError>
 where
     <L::Axis as ErrorType>::Error: Display,

@@ -475,7 +475,7 @@ impl Bench {
 }
 
 /// An action at the start of a cycle of the run (before its commands go out).
-pub type Action<'a> = Box<dyn FnMut() + 'a>;
+pub type Action<'a> = Box<dyn FnMut() + Send + 'a>;
 
 /// The tests' observer: counts cycles, runs actions at given cycles, answers overruns
 /// with `policy` and keeps them.
@@ -505,7 +505,7 @@ impl<'a> Watch<'a> {
     }
 
     /// Run `f` at the start of cycle `k`.
-    pub fn at(mut self, k: u64, f: impl FnMut() + 'a) -> Self {
+    pub fn at(mut self, k: u64, f: impl FnMut() + Send + 'a) -> Self {
         self.at.push((k, Box::new(f)));
         self
     }
