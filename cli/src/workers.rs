@@ -14,7 +14,7 @@ use tether_firmware_sim::sim::rig::{RigStats, SimRig};
 use tether_firmware_sim::sim::runner::{self, Mode as SimMode, RunOptions, RunnerStats};
 use tether_firmware_sim::sim::worker::PhysicsWorker;
 use tether_hal::Instant;
-use tether_host::telemetry::{candump_line, RecordStats, Recorder};
+use tether_host::telemetry::{push_candump_line, RecordStats, Recorder};
 
 use crate::deferred::DeferredRecorder;
 use tether_models::plant::Plant;
@@ -156,14 +156,17 @@ fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
         tether_hal::can::Id::Extended(e) => e.as_raw(),
     };
     let fd = matches!(f, tether_drivers::CanAnyFrame::Fd(_)).then_some(0);
-    rec.record(candump_line(
-        rx.timestamp.as_secs_f64(),
-        iface,
-        id,
-        f.is_extended(),
-        f.data(),
-        fd,
-    ));
+    rec.record_with(|line| {
+        push_candump_line(
+            line,
+            rx.timestamp.as_secs_f64(),
+            iface,
+            id,
+            f.is_extended(),
+            f.data(),
+            fd,
+        )
+    });
 }
 
 /// Frames of one bus taken off its log endpoint and written, piece by piece.
@@ -208,7 +211,7 @@ impl LogDrain {
 
 /// Frames a piece of log work takes: a physics job that comes while a piece runs waits for
 /// it, so a piece is a few microseconds.
-const LOG_PIECE_FRAMES: usize = 16;
+const LOG_PIECE_FRAMES: usize = 8;
 
 /// A task that writes every frame of `endpoint` to `path` in candump format until `stop`
 /// is set and the queue is empty. It polls instead of awaiting `recv`, so that stopping

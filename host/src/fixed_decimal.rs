@@ -86,7 +86,8 @@ fn push_fast(out: &mut String, x: f64, decimals: usize) -> bool {
     true
 }
 
-fn push_u64(out: &mut String, mut n: u64) {
+/// Append `n` in decimal.
+pub(crate) fn push_u64(out: &mut String, mut n: u64) {
     let mut buf = [0u8; 20];
     let mut i = buf.len();
     loop {

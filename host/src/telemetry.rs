@@ -110,14 +110,23 @@ impl Recorder {
     /// Queue one line (without its newline). Never blocks; a full queue drops the batch
     /// and counts its lines.
     pub fn record(&mut self, line: String) {
+        self.record_with(|batch| batch.push_str(&line));
+    }
+
+    /// [`Self::record`] for a line that `write` appends to the batch itself (no `String`
+    /// of its own): it must append exactly one line, without its newline.
+    pub fn record_with(&mut self, write: impl FnOnce(&mut String)) {
         if self.tx.is_none() {
             self.dropped += 1;
             return;
         }
-        if self.batch.is_empty() {
-            self.batch.reserve(BATCH_LINES * (line.len() + 1));
+        let start = self.batch.len();
+        write(&mut self.batch);
+        if start == 0 {
+            // The first line of a batch sizes it.
+            let line = self.batch.len();
+            self.batch.reserve(BATCH_LINES * (line + 1));
         }
-        self.batch.push_str(&line);
         self.batch.push('\n');
         self.batch_lines += 1;
         if self.batch_lines >= BATCH_LINES as u64 {
@@ -224,34 +233,53 @@ pub fn candump_line(
     data: &[u8],
     fd_flags: Option<u8>,
 ) -> String {
-    use std::fmt::Write as _;
     let mut s = String::with_capacity(40 + 2 * data.len());
+    push_candump_line(&mut s, time_s, iface, id, extended, data, fd_flags);
+    s
+}
+
+/// [`candump_line`], appended to `out`. Digit by digit, not by `write!`: a demo writes
+/// ~180 000 of these lines.
+pub fn push_candump_line(
+    out: &mut String,
+    time_s: f64,
+    iface: &str,
+    id: u32,
+    extended: bool,
+    data: &[u8],
+    fd_flags: Option<u8>,
+) {
+    const HEX: &[u8; 16] = b"0123456789ABCDEF";
+    let hex_digits = |out: &mut String, value: u32, digits: u32| {
+        // At least `digits` digits, more when the value needs them (as `{:0N X}`).
+        let needed = (32 - value.leading_zeros()).div_ceil(4).max(digits);
+        for k in (0..needed).rev() {
+            out.push(char::from(HEX[((value >> (4 * k)) & 0xF) as usize]));
+        }
+    };
     let micros = (time_s.max(0.0) * 1e6).round() as u64;
-    let _ = write!(
-        s,
-        "({}.{:06}) {} ",
-        micros / 1_000_000,
-        micros % 1_000_000,
-        iface
-    );
-    if extended {
-        let _ = write!(s, "{id:08X}");
-    } else {
-        let _ = write!(s, "{id:03X}");
+    out.push('(');
+    crate::fixed_decimal::push_u64(out, micros / 1_000_000);
+    out.push('.');
+    let frac = micros % 1_000_000;
+    for k in (0..6).rev() {
+        out.push(char::from(b'0' + ((frac / 10u64.pow(k)) % 10) as u8));
     }
+    out.push_str(") ");
+    out.push_str(iface);
+    out.push(' ');
+    hex_digits(out, id, if extended { 8 } else { 3 });
     match fd_flags {
         Some(f) => {
-            let _ = write!(s, "##{:X}", f & 0xF);
+            out.push_str("##");
+            hex_digits(out, u32::from(f & 0xF), 1);
         }
-        None => s.push('#'),
+        None => out.push('#'),
     }
-    // By table, not `write!` per byte: a demo writes ~200 000 of these lines.
-    const HEX: &[u8; 16] = b"0123456789ABCDEF";
     for b in data {
-        s.push(char::from(HEX[usize::from(b >> 4)]));
-        s.push(char::from(HEX[usize::from(b & 0xF)]));
+        out.push(char::from(HEX[usize::from(b >> 4)]));
+        out.push(char::from(HEX[usize::from(b & 0xF)]));
     }
-    s
 }
 
 #[cfg(test)]
@@ -311,6 +339,40 @@ mod tests {
             .err()
             .unwrap();
         assert!(e.to_string().starts_with("/nonexistent/x.csv:"), "{e}");
+    }
+
+    #[test]
+    fn candump_lines_are_what_format_writes() {
+        let mut state = 7u64;
+        for _ in 0..20_000 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let r = state >> 11;
+            let time_s = (r % 100_000_000) as f64 * 1e-6 + (r % 7) as f64 * 1e-7;
+            let extended = r & 1 == 1;
+            let id = if extended {
+                (r >> 3) as u32 & 0x1FFF_FFFF
+            } else {
+                (r >> 3) as u32 & 0x7FF
+            };
+            let data: Vec<u8> = (0..(r % 9) as usize)
+                .map(|k| (r >> (8 + k)) as u8)
+                .collect();
+            let fd = (r & 2 == 2).then_some((r >> 5) as u8);
+            let micros = (time_s.max(0.0) * 1e6).round() as u64;
+            let mut want = format!("({}.{:06}) vcan0 ", micros / 1_000_000, micros % 1_000_000);
+            want += &if extended {
+                format!("{id:08X}")
+            } else {
+                format!("{id:03X}")
+            };
+            want += &fd.map_or("#".into(), |f| format!("##{:X}", f & 0xF));
+            for b in &data {
+                want += &format!("{b:02X}");
+            }
+            assert_eq!(candump_line(time_s, "vcan0", id, extended, &data, fd), want);
+        }
     }
 
     #[test]

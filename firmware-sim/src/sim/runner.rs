@@ -533,8 +533,15 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
                 _ = &mut stop => return self.send_held().await,
                 r = self.bus.recv() => r,
             };
-            if let Some(f) = self.receive(r)? {
-                self.lock_step_frame(f).await?;
+            let mut next = Some(r);
+            while let Some(r) = next {
+                if let Some(f) = self.receive(r)? {
+                    self.lock_step_frame(f).await?;
+                }
+                // Frames already queued are taken before `stop` is looked at again: fewer
+                // polls (a cycle brings four frames), and the same frames either way,
+                // since a stop only comes once the queue is empty.
+                next = self.bus.try_recv().transpose();
             }
         }
     }
