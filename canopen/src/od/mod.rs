@@ -149,6 +149,14 @@ impl Iterator for Objects {
     }
 }
 
+/// Where an entry sits in its dictionary's table: found once by
+/// [`ObjectDictionary::slot_of`], then read and written without a search (a firmware's
+/// per-cycle objects). Valid for every dictionary built from the same descriptor table:
+/// the table is `'static` and fixed at build. The accessors check that the slot is inside
+/// the table and that the value's type is the entry's, as the by-index ones do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Slot(usize);
+
 /// The object dictionary: descriptors plus a store of `N` entries and `B` arena bytes.
 #[derive(Clone)]
 pub struct ObjectDictionary<const N: usize, const B: usize> {
@@ -288,6 +296,27 @@ impl<const N: usize, const B: usize> ObjectDictionary<N, B> {
                     AbortCode::NoSuchObject
                 }
             })
+    }
+
+    /// The slot of (index, sub), for [`Self::get_at`] and [`Self::set_at`].
+    pub fn slot_of(&self, index: u16, sub: u8) -> Result<Slot, AbortCode> {
+        self.slot(index, sub).map(Slot)
+    }
+
+    /// [`Self::get`] by slot.
+    pub fn get_at(&self, slot: Slot) -> Result<Value, AbortCode> {
+        let d = self.desc.get(slot.0).ok_or(AbortCode::NoSuchObject)?;
+        Value::from_raw(d.data_type, self.raw[slot.0]).ok_or(AbortCode::LengthMismatch)
+    }
+
+    /// [`Self::set`] by slot.
+    pub fn set_at(&mut self, slot: Slot, value: Value) -> Result<(), AbortCode> {
+        let d = self.desc.get(slot.0).ok_or(AbortCode::NoSuchObject)?;
+        if d.data_type != value.data_type() {
+            return Err(AbortCode::LengthMismatch);
+        }
+        self.raw[slot.0] = value.to_raw();
+        Ok(())
     }
 
     /// The descriptor of (index, sub).
@@ -468,7 +497,7 @@ fn check_limits(d: &ObjectDesc, v: Value) -> Result<(), AbortCode> {
 }
 
 macro_rules! typed_access {
-    ($( $read:ident, $write:ident, $t:ty, $variant:ident; )*) => {
+    ($( $read:ident, $write:ident, $read_at:ident, $write_at:ident, $t:ty, $variant:ident; )*) => {
         impl<const N: usize, const B: usize> ObjectDictionary<N, B> {
             $(
                 #[doc = concat!("Read a `", stringify!($t), "` entry (type must match).")]
@@ -483,20 +512,33 @@ macro_rules! typed_access {
                 pub fn $write(&mut self, index: u16, sub: u8, v: $t) -> Result<(), AbortCode> {
                     self.set(index, sub, Value::$variant(v))
                 }
+
+                #[doc = concat!("Read a `", stringify!($t), "` entry by [`Slot`].")]
+                pub fn $read_at(&self, slot: Slot) -> Result<$t, AbortCode> {
+                    match self.get_at(slot)? {
+                        Value::$variant(v) => Ok(v),
+                        _ => Err(AbortCode::LengthMismatch),
+                    }
+                }
+
+                #[doc = concat!("Write a `", stringify!($t), "` entry by [`Slot`].")]
+                pub fn $write_at(&mut self, slot: Slot, v: $t) -> Result<(), AbortCode> {
+                    self.set_at(slot, Value::$variant(v))
+                }
             )*
         }
     };
 }
 
 typed_access! {
-    read_bool, write_bool, bool, Bool;
-    read_i8, write_i8, i8, I8;
-    read_i16, write_i16, i16, I16;
-    read_i32, write_i32, i32, I32;
-    read_u8, write_u8, u8, U8;
-    read_u16, write_u16, u16, U16;
-    read_u32, write_u32, u32, U32;
-    read_f32, write_f32, f32, F32;
+    read_bool, write_bool, read_bool_at, write_bool_at, bool, Bool;
+    read_i8, write_i8, read_i8_at, write_i8_at, i8, I8;
+    read_i16, write_i16, read_i16_at, write_i16_at, i16, I16;
+    read_i32, write_i32, read_i32_at, write_i32_at, i32, I32;
+    read_u8, write_u8, read_u8_at, write_u8_at, u8, U8;
+    read_u16, write_u16, read_u16_at, write_u16_at, u16, U16;
+    read_u32, write_u32, read_u32_at, write_u32_at, u32, U32;
+    read_f32, write_f32, read_f32_at, write_f32_at, f32, F32;
 }
 
 #[cfg(test)]

@@ -135,6 +135,40 @@ fn application_access_is_type_checked_but_not_access_checked() {
 }
 
 #[test]
+fn slots_read_and_write_what_index_and_sub_index_do() {
+    let mut od = od();
+    let mode = od.slot_of(0x6060, 0).unwrap();
+    let cob = od.slot_of(0x1800, 1).unwrap();
+    assert_eq!(od.slot_of(0x6060, 1), Err(AbortCode::NoSuchSubIndex));
+    assert_eq!(od.slot_of(0x2000, 0), Err(AbortCode::NoSuchObject));
+    assert_eq!(od.read_i8_at(mode), od.read_i8(0x6060, 0));
+    assert_eq!(od.read_u32_at(cob), Ok(0x185));
+    od.write_i8_at(mode, -1).unwrap();
+    assert_eq!(od.read_i8(0x6060, 0), Ok(-1));
+    od.write_u32(0x1800, 1, 0x285).unwrap();
+    assert_eq!(od.get_at(cob), Ok(Value::U32(0x285)));
+    // Type-checked like the by-index accessors.
+    assert_eq!(od.write_u16_at(mode, 1), Err(AbortCode::LengthMismatch));
+    assert_eq!(od.read_u16_at(cob), Err(AbortCode::LengthMismatch));
+    // Non-scalars have no value.
+    let note = od.slot_of(0x100A, 0).unwrap();
+    assert_eq!(od.get_at(note), Err(AbortCode::LengthMismatch));
+    // A slot of a longer table than this one's is refused, not a panic.
+    static LONGER: [ObjectDesc; 10] = {
+        let mut t = [ObjectDesc::value(0x1000, "x", Access::Ro, Value::U8(0)); 10];
+        let mut i = 0;
+        while i < 10 {
+            t[i] = ObjectDesc::value(0x2000 + i as u16, "x", Access::Ro, Value::U8(0));
+            i += 1;
+        }
+        t
+    };
+    let longer = ObjectDictionary::<10, 0>::new(&LONGER, NodeId::new(5).unwrap()).unwrap();
+    let last = longer.slot_of(0x2009, 0).unwrap();
+    assert_eq!(od.get_at(last), Err(AbortCode::NoSuchObject));
+}
+
+#[test]
 fn validator_sees_checked_values_and_can_refuse() {
     fn only_csp_csv_cst(
         _: &ObjectDictionary<9, 22>,

@@ -19,7 +19,7 @@
 use tether_canopen::cia402::{Drive402, OperationMode, State402};
 use tether_canopen::cob::PdoNum;
 use tether_canopen::nmt::NmtState;
-use tether_canopen::od::Value;
+use tether_canopen::od::{Slot, Value};
 use tether_canopen::slave::{Event, SlaveNode};
 use tether_canopen::{AbortCode, NodeId};
 use tether_hal::can::Frame;
@@ -97,18 +97,65 @@ impl Commands {
         torque_offset_per_mille: 0,
     };
 
-    fn read(od: &DriveDictionary) -> Self {
+    fn read(od: &DriveDictionary, at: &Slots) -> Self {
         Commands {
-            target_position: od.read_i32(0x607A, 0).unwrap_or(0),
-            velocity_offset: od.read_i32(0x60B1, 0).unwrap_or(0),
+            target_position: od.read_i32_at(at.target_position).unwrap_or(0),
+            velocity_offset: od.read_i32_at(at.velocity_offset).unwrap_or(0),
             position_limits: (
-                od.read_i32(0x607D, 1).unwrap_or(i32::MIN),
-                od.read_i32(0x607D, 2).unwrap_or(i32::MAX),
+                od.read_i32_at(at.position_limit_min).unwrap_or(i32::MIN),
+                od.read_i32_at(at.position_limit_max).unwrap_or(i32::MAX),
             ),
-            target_velocity: od.read_i32(0x60FF, 0).unwrap_or(0),
-            target_torque_per_mille: od.read_i16(0x6071, 0).unwrap_or(0),
-            torque_offset_per_mille: od.read_i16(0x60B2, 0).unwrap_or(0),
+            target_velocity: od.read_i32_at(at.target_velocity).unwrap_or(0),
+            target_torque_per_mille: od.read_i16_at(at.target_torque).unwrap_or(0),
+            torque_offset_per_mille: od.read_i16_at(at.torque_offset).unwrap_or(0),
         }
+    }
+}
+
+/// Where the objects the firmware reads or writes every SYNC sit in its dictionary:
+/// found once, then used without a search (a dozen lookups per drive and SYNC).
+#[derive(Clone, Copy, Debug)]
+struct Slots {
+    cycle_period: Slot,
+    target_position: Slot,
+    velocity_offset: Slot,
+    position_limit_min: Slot,
+    position_limit_max: Slot,
+    target_velocity: Slot,
+    target_torque: Slot,
+    torque_offset: Slot,
+    position_actual: Slot,
+    velocity_actual: Slot,
+    torque_actual: Slot,
+    current_actual: Slot,
+    supply_voltage: Slot,
+    statusword: Slot,
+    mode_display: Slot,
+}
+
+impl Slots {
+    fn find(od: &DriveDictionary) -> Result<Self, FirmwareError> {
+        let at = |index: u16, sub: u8| {
+            od.slot_of(index, sub)
+                .map_err(|a| FirmwareError::Parameter(index, sub, a))
+        };
+        Ok(Slots {
+            cycle_period: at(0x1006, 0)?,
+            target_position: at(0x607A, 0)?,
+            velocity_offset: at(0x60B1, 0)?,
+            position_limit_min: at(0x607D, 1)?,
+            position_limit_max: at(0x607D, 2)?,
+            target_velocity: at(0x60FF, 0)?,
+            target_torque: at(0x6071, 0)?,
+            torque_offset: at(0x60B2, 0)?,
+            position_actual: at(0x6064, 0)?,
+            velocity_actual: at(0x606C, 0)?,
+            torque_actual: at(0x6077, 0)?,
+            current_actual: at(0x6078, 0)?,
+            supply_voltage: at(0x6079, 0)?,
+            statusword: at(0x6041, 0)?,
+            mode_display: at(0x6061, 0)?,
+        })
     }
 }
 
@@ -147,6 +194,8 @@ pub struct DriveFirmware<B: Board> {
     events_dropped: u32,
     // Encoder counts per motor radian (the resolution is fixed at build), derived once.
     counts_per_rad: f32,
+    // The per-SYNC objects' places in the dictionary.
+    at: Slots,
     // The node's earliest deadline, refreshed after every call that can move one (the
     // simulator asks at every physics step; the node's own answer walks all its timers).
     next_timeout: Option<Instant>,
@@ -161,6 +210,7 @@ impl<B: Board> DriveFirmware<B> {
         let mut od =
             DriveDictionary::new(&DRIVE_OBJECTS, node).map_err(|_| FirmwareError::Dictionary)?;
         od.set_validator(Some(tether_canopen::cia402::validate_write));
+        let at = Slots::find(&od)?;
         let mut fw = DriveFirmware {
             node: SlaveNode::new(od),
             drive: Drive402::new(SUPPORTED_MODES, OperationMode::CyclicSyncPosition),
@@ -182,6 +232,7 @@ impl<B: Board> DriveFirmware<B> {
             commands_stale: true,
             events_dropped: 0,
             counts_per_rad: 1.0 / params.cascade.rad_per_count(),
+            at,
             next_timeout: None,
         };
         fw.store_parameters()?;
@@ -516,8 +567,8 @@ impl<B: Board> DriveFirmware<B> {
     fn start_segment(&mut self, now: Instant) {
         self.sync_time = now;
         let od = self.node.od();
-        let period_us = od.read_u32(0x1006, 0).unwrap_or(0);
-        let to = od.read_i32(0x607A, 0).unwrap_or(0);
+        let period_us = od.read_u32_at(self.at.cycle_period).unwrap_or(0);
+        let to = od.read_i32_at(self.at.target_position).unwrap_or(0);
         if period_us == 0 {
             self.segment = None;
             return;
@@ -565,7 +616,7 @@ impl<B: Board> DriveFirmware<B> {
     /// What to run this tick, from the state, the mode and the targets.
     fn plan(&mut self, now: Instant) -> (Stage, Setpoint) {
         if self.commands_stale {
-            self.commands = Commands::read(self.node.od());
+            self.commands = Commands::read(self.node.od(), &self.at);
             self.commands_stale = false;
         }
         let cmd = self.commands;
@@ -742,13 +793,14 @@ impl<B: Board> DriveFirmware<B> {
         let per_mille = |x: f32| (x * 1000.0).clamp(i16::MIN as f32, i16::MAX as f32) as i16;
         let v = self.cascade.speed_estimate_rad_s() * counts_per_rad;
         let i = per_mille(m.current_a / rated_a);
+        let at = self.at;
         let od = self.od();
         // 0x6064 is INTEGER32: the unwrapped position wraps there like on any drive.
-        let _ = od.write_i32(0x6064, 0, m.position_counts as i32);
-        let _ = od.write_i32(0x606C, 0, v as i32);
-        let _ = od.write_i16(0x6078, 0, i);
-        let _ = od.write_i16(0x6077, 0, i); // torque ∝ current: same ‰ of rated
-        let _ = od.write_u32(0x6079, 0, (m.supply_v.max(0.0) * 1000.0) as u32);
+        let _ = od.write_i32_at(at.position_actual, m.position_counts as i32);
+        let _ = od.write_i32_at(at.velocity_actual, v as i32);
+        let _ = od.write_i16_at(at.current_actual, i);
+        let _ = od.write_i16_at(at.torque_actual, i); // torque ∝ current: same ‰ of rated
+        let _ = od.write_u32_at(at.supply_voltage, (m.supply_v.max(0.0) * 1000.0) as u32);
     }
 
     fn publish_status(&mut self, now: Instant) {
@@ -760,8 +812,9 @@ impl<B: Board> DriveFirmware<B> {
         let sw = self.drive.statusword();
         if sw != self.last_statusword {
             let mode = self.drive.mode() as i8;
-            let _ = self.od().write_u16(0x6041, 0, sw);
-            let _ = self.od().write_i8(0x6061, 0, mode);
+            let at = self.at;
+            let _ = self.od().write_u16_at(at.statusword, sw);
+            let _ = self.od().write_i8_at(at.mode_display, mode);
             self.last_statusword = sw;
             // Event-driven TPDOs carry actual values too: bring them up to date first.
             let m = self.last_measurement;
