@@ -6,6 +6,7 @@ mod support;
 use proptest::prelude::*;
 use support::rig::{drive_od, NODE};
 use tether_canopen::nmt::{self, NmtCommand, NmtState, Target};
+use tether_canopen::od::ObjectDictionary;
 use tether_canopen::slave::SlaveNode;
 use tether_canopen::{CanMsg, Instant};
 
@@ -28,6 +29,17 @@ fn input() -> impl Strategy<Value = Input> {
     ]
 }
 
+/// Every entry holds the same bits in both dictionaries.
+fn same_values<const N: usize, const B: usize>(
+    a: &ObjectDictionary<N, B>,
+    b: &ObjectDictionary<N, B>,
+) -> bool {
+    a.descriptors().iter().all(|d| {
+        a.raw(d.index, d.sub) == b.raw(d.index, d.sub)
+            && a.bytes(d.index, d.sub) == b.bytes(d.index, d.sub)
+    })
+}
+
 proptest! {
     #[test]
     fn slave_survives_anything(inputs in proptest::collection::vec(input(), 1..80)) {
@@ -36,7 +48,19 @@ proptest! {
         node.boot(now);
         for i in inputs {
             match i {
-                Input::Frame(id, d) => node.handle_msg(now, &CanMsg::new(id, &d).unwrap()),
+                Input::Frame(id, d) => {
+                    // A frame the node says did not concern it changed nothing.
+                    while node.poll_transmit_msg().is_some() {}
+                    while node.poll_event().is_some() {}
+                    let deadline = node.poll_timeout();
+                    let od = node.od().clone();
+                    if !node.handle_msg(now, &CanMsg::new(id, &d).unwrap()) {
+                        prop_assert!(node.poll_transmit_msg().is_none(), "{id:03X}: output");
+                        prop_assert!(!node.has_events(), "{id:03X}: events");
+                        prop_assert_eq!(node.poll_timeout(), deadline, "{:03X}: deadline", id);
+                        prop_assert!(same_values(&od, node.od()), "{id:03X}: dictionary");
+                    }
+                }
                 Input::Sdo(d) => {
                     let state = node.nmt_state();
                     while node.poll_transmit_msg().is_some() {}

@@ -302,53 +302,71 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
         }
     }
 
-    fn flush_emcy(&mut self, now: Instant) {
+    /// Whether anything went out.
+    fn flush_emcy(&mut self, now: Instant) -> bool {
         let node = self.node_id();
+        let mut sent = false;
         while let Some(m) = self.emcy.poll_transmit(now, node) {
             // 0x1014 may move EMCY off its default COB-ID.
             let id = self.emcy_cob.unwrap_or(m.id());
             self.out.push(CanMsg::from_parts(id, m.padded(), m.len()));
+            sent = true;
         }
+        sent
     }
 
     // ---- input ----
 
-    /// Feed a received frame (extended, remote and FD frames are ignored).
-    pub fn handle_frame<F: Frame>(&mut self, now: Instant, frame: &F) {
-        if let Some(m) = CanMsg::from_frame(frame) {
-            self.handle_msg(now, &m);
+    /// Feed a received frame (extended, remote and FD frames are ignored). Returns
+    /// whether the frame may have concerned this node: `false` only when nothing changed
+    /// (no event, no output, no timer, no object), e.g. for another node's SDO request or
+    /// a PDO this node does not receive, so that a caller with many nodes on a bus can
+    /// skip its follow-up.
+    pub fn handle_frame<F: Frame>(&mut self, now: Instant, frame: &F) -> bool {
+        match CanMsg::from_frame(frame) {
+            Some(m) => self.handle_msg(now, &m),
+            None => false,
         }
     }
 
-    /// Feed a received frame already copied into a [`CanMsg`].
-    pub fn handle_msg(&mut self, now: Instant, m: &CanMsg) {
-        self.dispatch(now, m);
-        self.flush_emcy(now);
+    /// Feed a received frame already copied into a [`CanMsg`]; returns what
+    /// [`Self::handle_frame`] does.
+    pub fn handle_msg(&mut self, now: Instant, m: &CanMsg) -> bool {
+        let concerned = self.dispatch(now, m);
+        self.flush_emcy(now) || concerned
     }
 
-    fn dispatch(&mut self, now: Instant, m: &CanMsg) {
+    /// Whether the message may have concerned this node (conservatively: every heartbeat,
+    /// since a consumer slot notes its time without an event).
+    fn dispatch(&mut self, now: Instant, m: &CanMsg) -> bool {
         let state = self.nmt.state();
         if state == NmtState::BootUp {
-            return;
+            return false;
         }
         if m.id() == crate::cob::NMT {
-            return self.on_nmt(now, m);
+            self.on_nmt(now, m);
+            return true;
         }
+        let heartbeat = matches!(
+            crate::cob::classify(m.id()),
+            crate::cob::Function::Heartbeat(_)
+        );
         if let Some(e) = self.hb_consumer.handle(now, m) {
             self.events.push(Event::Heartbeat(e));
-            return;
+            return true;
         }
         if !state.allows_sdo() {
-            return; // Stopped: NMT and error control only
+            return heartbeat; // Stopped: NMT and error control only
         }
-        if let Ok(Some(info)) = self.sync.handle(m) {
+        let sync = self.sync.handle(m);
+        if let Ok(Some(info)) = &sync {
             if state.allows_pdo() {
                 self.on_sync();
             }
             self.events.push(Event::Sync {
                 counter: info.counter,
             });
-            return;
+            return true;
         }
         let mut be = backend::Backend {
             od: &mut self.od,
@@ -364,11 +382,15 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
             if let Some(addr) = written {
                 self.after_write(now, addr);
             }
-            return;
+            return true;
         }
-        if state.allows_pdo() {
-            self.on_rpdo(m);
-        }
+        let rpdo = state.allows_pdo() && self.on_rpdo(m);
+        rpdo || heartbeat || sync.is_err()
+    }
+
+    /// True when events wait for [`Self::poll_event`].
+    pub fn has_events(&self) -> bool {
+        !self.events.is_empty()
     }
 
     fn on_nmt(&mut self, now: Instant, m: &CanMsg) {

@@ -92,12 +92,15 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
         }
     }
 
-    pub(super) fn on_rpdo(&mut self, m: &CanMsg) {
+    /// Whether some RPDO of this node has the message's COB-ID.
+    pub(super) fn on_rpdo(&mut self, m: &CanMsg) -> bool {
+        let mut mine = false;
         for n in PdoNum::ALL {
             let i = n.index();
             let Some(cfg) = self.rx_cfg[i].filter(|c| c.active() && c.cob_id == m.id()) else {
                 continue;
             };
+            mine = true;
             if cfg.ttype.is_synchronous() {
                 if m.len() < cfg.len_bytes() {
                     self.rpdo_length_error(n);
@@ -108,6 +111,7 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
                 self.apply_rpdo(&cfg, m);
             }
         }
+        mine
     }
 
     fn apply_rpdo(&mut self, cfg: &PdoConfig, m: &CanMsg) {

@@ -303,7 +303,12 @@ impl<B: Board> DriveFirmware<B> {
                 self.write_actuals(&m);
             }
         }
-        self.node.handle_frame(now, frame);
+        let concerned = self.node.handle_frame(now, frame);
+        if !concerned && !self.node.has_events() {
+            // Another drive's PDO or SDO request: the node is as it was, so are the
+            // statusword and the deadlines (a rig's six drives see every frame).
+            return;
+        }
         self.process_events(now);
         self.publish_status(now);
         self.next_timeout = self.node.poll_timeout();
