@@ -309,6 +309,23 @@ impl<const N: usize, const B: usize> ObjectDictionary<N, B> {
         Value::from_raw(d.data_type, self.raw[slot.0]).ok_or(AbortCode::LengthMismatch)
     }
 
+    /// [`Self::raw`] by slot.
+    pub fn raw_at(&self, slot: Slot) -> Result<u32, AbortCode> {
+        let d = self.desc.get(slot.0).ok_or(AbortCode::NoSuchObject)?;
+        if !d.data_type.is_scalar() {
+            return Err(AbortCode::LengthMismatch);
+        }
+        Ok(self.raw[slot.0])
+    }
+
+    /// [`Self::set_raw`] by slot.
+    pub fn set_raw_at(&mut self, slot: Slot, raw: u32) -> Result<(), AbortCode> {
+        let d = self.desc.get(slot.0).ok_or(AbortCode::NoSuchObject)?;
+        let v = Value::from_raw(d.data_type, raw).ok_or(AbortCode::LengthMismatch)?;
+        self.raw[slot.0] = v.to_raw();
+        Ok(())
+    }
+
     /// [`Self::set`] by slot.
     pub fn set_at(&mut self, slot: Slot, value: Value) -> Result<(), AbortCode> {
         let d = self.desc.get(slot.0).ok_or(AbortCode::NoSuchObject)?;

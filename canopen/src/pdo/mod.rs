@@ -17,7 +17,7 @@ mod rules;
 use core::fmt;
 
 pub use objects::{rpdo_objects, tpdo_objects, RPDO_OBJECTS, TPDO_OBJECTS};
-pub use pack::{pack, unpack};
+pub use pack::{pack, pack_located, unpack, unpack_located, Located};
 pub use rules::{check_entry, check_write};
 
 use crate::abort::AbortCode;

@@ -2,9 +2,9 @@
 //! first, entries back to back in mapping order (CiA 301 §7.4.7.2).
 
 use crate::abort::AbortCode;
-use crate::od::{DataType, ObjectDictionary};
+use crate::od::{DataType, ObjectDictionary, Slot};
 
-use super::{PdoConfig, PdoError};
+use super::{PdoConfig, PdoError, MAX_ENTRIES};
 
 /// Write the low `bits` of `value` at bit `pos` of `buf` (caller keeps pos + bits ≤ 64).
 fn put_bits(buf: &mut [u8; 8], pos: usize, bits: usize, value: u32) {
@@ -49,6 +49,109 @@ fn layout_ok(cfg: &PdoConfig) -> Result<(), PdoError> {
     }
     if total > 64 {
         return Err(PdoError::Object(AbortCode::MappingTooLong));
+    }
+    Ok(())
+}
+
+/// Where one mapped entry's object is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Place {
+    /// A dummy entry (index 0x0001–0x0007): no object.
+    Dummy,
+    /// Found.
+    At(Slot),
+    /// Not in the dictionary: what a lookup by index answers.
+    Missing(AbortCode),
+}
+
+/// Where a PDO's mapped objects sit in the dictionary, found once per configuration, for
+/// [`pack_located`] and [`unpack_located`]: a node packs its TPDOs and unpacks its RPDOs
+/// every SYNC, and each entry would otherwise be a search. Valid for the configuration
+/// it was found for and every dictionary with the same descriptor table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Located {
+    places: [Place; MAX_ENTRIES],
+}
+
+impl Located {
+    /// Nothing found (for a PDO without a configuration).
+    pub const NONE: Located = Located {
+        places: [Place::Dummy; MAX_ENTRIES],
+    };
+
+    /// The places of `cfg`'s entries in `od`.
+    pub fn find<const N: usize, const B: usize>(
+        od: &ObjectDictionary<N, B>,
+        cfg: &PdoConfig,
+    ) -> Self {
+        let mut places = [Place::Dummy; MAX_ENTRIES];
+        for (p, e) in places.iter_mut().zip(cfg.mapped()) {
+            if DataType::dummy(e.index).is_none() {
+                *p = match od.slot_of(e.index, e.sub) {
+                    Ok(s) => Place::At(s),
+                    Err(a) => Place::Missing(a),
+                };
+            }
+        }
+        Located { places }
+    }
+}
+
+/// [`pack`] with the entries [`Located`]: the same bytes and the same errors.
+pub fn pack_located<const N: usize, const B: usize>(
+    od: &ObjectDictionary<N, B>,
+    cfg: &PdoConfig,
+    at: &Located,
+) -> Result<([u8; 8], usize), PdoError> {
+    layout_ok(cfg)?;
+    let mut buf = [0u8; 8];
+    let mut pos = 0usize;
+    for (e, place) in cfg.mapped().iter().zip(&at.places) {
+        let raw = match *place {
+            Place::Dummy => 0,
+            Place::At(s) => od.raw_at(s)?,
+            Place::Missing(a) => return Err(a.into()),
+        };
+        put_bits(&mut buf, pos, e.bits.into(), raw);
+        pos += usize::from(e.bits);
+    }
+    Ok((buf, pos.div_ceil(8)))
+}
+
+/// [`unpack`] with the entries [`Located`]: the same stores and the same errors.
+pub fn unpack_located<const N: usize, const B: usize>(
+    od: &mut ObjectDictionary<N, B>,
+    cfg: &PdoConfig,
+    at: &Located,
+    data: &[u8],
+) -> Result<(), PdoError> {
+    layout_ok(cfg)?;
+    let mapped = cfg.len_bytes();
+    if data.len() < mapped {
+        return Err(PdoError::TooShort {
+            mapped,
+            got: data.len(),
+        });
+    }
+    let mut buf = [0u8; 8];
+    let n = data.len().min(8);
+    buf[..n].copy_from_slice(&data[..n]);
+    // First pass: every target exists and is a scalar, so the second cannot fail halfway.
+    for place in at.places.iter().take(cfg.mapped().len()) {
+        match *place {
+            Place::Dummy => {}
+            Place::At(s) => {
+                od.raw_at(s)?;
+            }
+            Place::Missing(a) => return Err(a.into()),
+        }
+    }
+    let mut pos = 0usize;
+    for (e, place) in cfg.mapped().iter().zip(&at.places) {
+        if let Place::At(s) = *place {
+            od.set_raw_at(s, get_bits(&buf, pos, e.bits.into()))?;
+        }
+        pos += usize::from(e.bits);
     }
     Ok(())
 }

@@ -298,3 +298,50 @@ fn pdo_object_of_any_index_never_overflows() {
     assert_eq!(PdoObject::of(0x60FF), None);
     assert_eq!(PdoObject::of(0x14FF), None);
 }
+
+#[test]
+fn located_pack_and_unpack_are_pack_and_unpack() {
+    // Mappings of every kind: real objects, dummies, a missing object, a missing
+    // sub-index, a non-scalar... at odd bit lengths and offsets, with short frames.
+    let entries = [
+        MapEntry::new(0x6040, 0, 16),
+        MapEntry::new(0x607A, 0, 32),
+        MapEntry::new(0x0005, 0, 8), // dummy UNSIGNED8
+        MapEntry::new(0x6064, 0, 13),
+        MapEntry::new(0x6041, 0, 3),
+        MapEntry::new(0x6099, 0, 16), // no such object
+        MapEntry::new(0x6040, 7, 8),  // no such sub-index
+        MapEntry::new(0x1A00, 1, 32), // a mapping entry: scalar, not mappable, still packs
+    ];
+    let mut state = 0x1234_5678_9ABC_DEF0u64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for _ in 0..5000 {
+        let mut cfg = read_config(&od(), Direction::Rx, PdoNum::P1).unwrap();
+        cfg.count = (next() % 5) as u8;
+        for k in 0..usize::from(cfg.count) {
+            cfg.entries[k] = entries[next() as usize % entries.len()];
+        }
+        let mut a = od();
+        a.write_i32(0x6064, 0, next() as i32).unwrap();
+        a.write_u16(0x6041, 0, next() as u16).unwrap();
+        let mut b = a.clone();
+        let at = Located::find(&a, &cfg);
+        assert_eq!(pack_located(&a, &cfg, &at), pack(&a, &cfg), "{cfg:?}");
+        let mut frame = [0u8; 8];
+        frame.iter_mut().for_each(|x| *x = next() as u8);
+        let data = &frame[..(next() % 9) as usize];
+        assert_eq!(
+            unpack_located(&mut a, &cfg, &at, data),
+            unpack(&mut b, &cfg, data),
+            "{cfg:?} {data:02X?}"
+        );
+        for d in TABLE.iter() {
+            assert_eq!(a.raw(d.index, d.sub), b.raw(d.index, d.sub), "{cfg:?}");
+        }
+    }
+}

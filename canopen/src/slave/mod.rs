@@ -126,6 +126,10 @@ pub struct SlaveNode<const N: usize, const B: usize> {
     error_register: ErrorRegister,
     rx_cfg: [Option<PdoConfig>; 4],
     tx_cfg: [Option<PdoConfig>; 4],
+    // Where each PDO's mapped objects sit in the OD, found whenever its configuration is
+    // read: every SYNC packs and unpacks them.
+    rx_at: [pdo::Located; 4],
+    tx_at: [pdo::Located; 4],
     rx_latch: [Option<CanMsg>; 4],
     tx: [TxRuntime; 4],
     timers: TimerTable<{ Timer::COUNT }>,
@@ -149,6 +153,8 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
             error_register: ErrorRegister(0),
             rx_cfg: [None; 4],
             tx_cfg: [None; 4],
+            rx_at: [pdo::Located::NONE; 4],
+            tx_at: [pdo::Located::NONE; 4],
             rx_latch: [None; 4],
             tx: [TxRuntime::default(); 4],
             timers: TimerTable::new(),
@@ -253,13 +259,16 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
     fn reload_pdo(&mut self, dir: Direction, n: PdoNum) {
         let cfg = pdo::read_config(&self.od, dir, n).ok();
         let i = n.index();
+        let at = cfg.map_or(pdo::Located::NONE, |c| pdo::Located::find(&self.od, &c));
         match dir {
             Direction::Rx => {
                 self.rx_cfg[i] = cfg;
+                self.rx_at[i] = at;
                 self.rx_latch[i] = None;
             }
             Direction::Tx => {
                 self.tx_cfg[i] = cfg;
+                self.tx_at[i] = at;
                 self.tx[i] = TxRuntime::default();
                 self.timers.stop(Timer::TpdoInhibit(n).index());
                 self.timers.stop(Timer::TpdoEvent(n).index());

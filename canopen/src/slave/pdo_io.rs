@@ -56,7 +56,8 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
 
     fn send_tpdo(&mut self, cfg: &PdoConfig) {
         // A mapping the application broke by direct OD writes sends nothing.
-        if let Ok((data, len)) = pdo::pack(&self.od, cfg) {
+        let at = &self.tx_at[cfg.num.index()];
+        if let Ok((data, len)) = pdo::pack_located(&self.od, cfg, at) {
             self.out.push(CanMsg::from_parts(cfg.cob_id, data, len));
         }
     }
@@ -115,7 +116,8 @@ impl<const N: usize, const B: usize> SlaveNode<N, B> {
     }
 
     fn apply_rpdo(&mut self, cfg: &PdoConfig, m: &CanMsg) {
-        match pdo::unpack(&mut self.od, cfg, m.data()) {
+        let at = &self.rx_at[cfg.num.index()];
+        match pdo::unpack_located(&mut self.od, cfg, at, m.data()) {
             Ok(()) => {
                 self.events.push(Event::RpdoApplied { pdo: cfg.num });
             }
