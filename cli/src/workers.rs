@@ -138,7 +138,9 @@ pub fn spawn_sim<P: Plant + Send + 'static>(
         };
         let mut rig = Box::new(rig);
         match worker {
-            Some(w) => runner::run_on_worker(rig, &*endpoint, &mut opts, until_stopped, &w).await,
+            Some(w) => {
+                runner::run_on_worker(rig, endpoint.clone(), &mut opts, until_stopped, &w).await
+            }
             None => {
                 let (stats, r) =
                     runner::run_with_stats(&mut rig, &*endpoint, &mut opts, until_stopped).await;

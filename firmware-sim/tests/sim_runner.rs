@@ -180,7 +180,7 @@ fn scripted_run_deferred(
     use tether_firmware_sim::sim::worker::PhysicsWorker;
     let clock = ManualClock::new(Instant::ZERO);
     let bus = VirtualBus::builder("leader").clock(clock.clone()).build();
-    let sim_ep = bus.endpoint("sim");
+    let sim_ep = Arc::new(bus.endpoint("sim"));
     let monitor = bus.endpoint_with(
         "monitor",
         EndpointConfig {
@@ -201,12 +201,12 @@ fn scripted_run_deferred(
             };
             let (rig, stats, r) = match worker {
                 Some(w) => {
-                    runner::run_on_worker(Box::new(leader()), &sim_ep, &mut opts, stop, &w).await
+                    runner::run_on_worker(Box::new(leader()), sim_ep, &mut opts, stop, &w).await
                 }
                 None => {
                     let mut rig = Box::new(leader());
                     let (stats, r) =
-                        runner::run_with_stats(&mut rig, &sim_ep, &mut opts, stop).await;
+                        runner::run_with_stats(&mut rig, &*sim_ep, &mut opts, stop).await;
                     (rig, stats, r)
                 }
             };

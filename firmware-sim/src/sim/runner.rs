@@ -32,6 +32,7 @@
 
 use std::future::Future;
 use std::pin::pin;
+use std::sync::Arc;
 
 use tether_drivers::{BusError, CanAnyFrame, CanBus, ManualClock};
 use tether_hal::can::Frame;
@@ -316,10 +317,37 @@ struct Loop<'a, P: Plant, B: CanBus> {
 
 /// A rig's physics from one SYNC to the next with [`RunOptions::events_at_next_sync`]:
 /// what it queued (heartbeats, EMCYs, event TPDOs) is kept until the next SYNC. Travels
-/// with the rig to the worker and back.
+/// with the rig to the worker and back; there, the frames the host sent meanwhile are
+/// handled as well ([`Physics::take_frames`]).
 #[derive(Debug, Default)]
 struct Physics {
     queued: Vec<CanAnyFrame>,
+    /// Where taking frames stopped.
+    taken: Taken,
+    /// Frames taken off the bus, and transient bus errors skipped, by [`Physics::take_frames`].
+    frames_in: u64,
+    bus_errors: u64,
+}
+
+/// Where [`Physics::take_frames`] stopped.
+#[derive(Debug, Default)]
+enum Taken {
+    /// At an empty queue: the loop receives what comes next.
+    #[default]
+    Nothing,
+    /// After a SYNC: its answer waits in the rig's queue.
+    Sync,
+    /// After a frame the rig replied to: the reply's first frame (the rest wait in the
+    /// rig's queue).
+    Reply(CanAnyFrame),
+    /// The bus failed.
+    Failed(BusError),
+}
+
+fn is_sync<P: Plant>(rig: &SimRig<P>, f: &CanAnyFrame) -> bool {
+    matches!(f.id(), Id::Standard(s) if s.as_raw() == rig.sync_cob_id())
+        && !f.is_remote_frame()
+        && f.dlc() <= 1
 }
 
 impl Physics {
@@ -327,6 +355,41 @@ impl Physics {
         rig.advance_to(until);
         self.queued
             .extend(std::iter::from_fn(|| rig.poll_transmit::<CanAnyFrame>()));
+    }
+
+    /// On the worker, after the physics: hand the rig the frames queued meanwhile (the
+    /// host's RPDOs and next SYNC), up to and including the next SYNC or the first frame
+    /// the rig replies to, and leave the sending to the loop. The rig sees the same frames
+    /// in the same order as when the loop hands them over, and the loop sends the same
+    /// frames in the same order; only the work of handling them moves off the loop's
+    /// thread, where the host and the other rig wait for it.
+    fn take_frames<P: Plant, B: CanBus>(&mut self, rig: &mut SimRig<P>, bus: &B) {
+        self.taken = Taken::Nothing;
+        loop {
+            let f = match bus.try_recv() {
+                Ok(Some(rx)) => rx.frame,
+                Ok(None) => return,
+                Err(e) if e.is_transient() => {
+                    self.bus_errors += 1;
+                    continue;
+                }
+                Err(e) => {
+                    self.taken = Taken::Failed(e);
+                    return;
+                }
+            };
+            self.frames_in += 1;
+            let sync = is_sync(rig, &f);
+            rig.handle_frame(&f);
+            if sync {
+                self.taken = Taken::Sync;
+                return;
+            }
+            if let Some(first) = rig.poll_transmit::<CanAnyFrame>() {
+                self.taken = Taken::Reply(first);
+                return;
+            }
+        }
     }
 }
 
@@ -366,7 +429,8 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     }
 
     /// The physics up to `until` ([`Physics`]): here, or on the physics worker while this
-    /// task yields (other tasks of this thread run meanwhile: the host, the other rig).
+    /// task yields (other tasks of this thread run meanwhile: the host, the other rig),
+    /// and there the frames queued meanwhile too.
     async fn physics(&mut self, until: Instant) {
         let mut held = std::mem::take(&mut self.held);
         if let (Some(offload), Home::Boxed(slot)) = (&self.offload, &mut self.home) {
@@ -384,6 +448,8 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
             YieldOnce(false).await;
             held.run(self.rig(), until);
         }
+        self.stats.frames_in += std::mem::take(&mut held.frames_in);
+        self.stats.bus_errors += std::mem::take(&mut held.bus_errors);
         self.held = held;
     }
 
@@ -427,9 +493,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     }
 
     fn is_sync(&self, f: &CanAnyFrame) -> bool {
-        matches!(f.id(), Id::Standard(s) if s.as_raw() == self.rig_ref().sync_cob_id())
-            && !f.is_remote_frame()
-            && f.dlc() <= 1
+        is_sync(self.rig_ref(), f)
     }
 
     /// A received frame (or error): the frame to handle, if any survives.
@@ -463,15 +527,21 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         self.rig().handle_frame(&f);
         if !sync {
             if let Some(first) = deferred.then(|| self.rig().poll_transmit()).flatten() {
-                // A reply follows what the rig queued before it.
-                self.send_held().await?;
-                if let Some(c) = &self.opts.clock {
-                    c.set(self.rig_ref().time());
-                }
-                self.send(&first).await?;
+                return self.reply(first).await;
             }
             return self.flush().await;
         }
+        let until = self.next_sync_time()?;
+        if !deferred {
+            self.flush().await?;
+            self.rig().advance_to(until);
+            return self.flush().await;
+        }
+        self.answer_and_run(until).await
+    }
+
+    /// A SYNC was handed to the rig: count it; when it runs to (the next SYNC's time).
+    fn next_sync_time(&mut self) -> Result<Instant, SimError> {
         self.stats.syncs += 1;
         // A SYNC does not change 0x1006: reading it before or after handing the SYNC over
         // is the same.
@@ -482,19 +552,42 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
             .ok_or_else(|| SimError::NoPeriod {
                 bus: self.bus.name().to_owned(),
             })?;
-        let until = self.rig_ref().time() + period;
-        if !deferred {
-            self.flush().await?;
-            self.rig().advance_to(until);
-            return self.flush().await;
+        Ok(self.rig_ref().time() + period)
+    }
+
+    /// [`RunOptions::events_at_next_sync`]: the rig replied to a frame other than a SYNC.
+    /// The reply follows what the rig queued before it.
+    async fn reply(&mut self, first: CanAnyFrame) -> Result<(), SimError> {
+        self.send_held().await?;
+        if let Some(c) = &self.opts.clock {
+            c.set(self.rig_ref().time());
         }
-        let mut answer = std::mem::take(&mut self.answer);
-        answer.extend(std::iter::from_fn(|| {
-            self.rig().poll_transmit::<CanAnyFrame>()
-        }));
-        self.flush_answer(&mut answer, until).await?;
-        self.physics(until).await;
-        Ok(())
+        self.send(&first).await?;
+        self.flush().await
+    }
+
+    /// [`RunOptions::events_at_next_sync`], a SYNC handed to the rig: send its answer, run
+    /// the physics to `until`, and go on as the frames the worker took ask (SYNC after
+    /// SYNC while the host keeps up).
+    async fn answer_and_run(&mut self, mut until: Instant) -> Result<(), SimError> {
+        loop {
+            let mut answer = std::mem::take(&mut self.answer);
+            answer.extend(std::iter::from_fn(|| {
+                self.rig().poll_transmit::<CanAnyFrame>()
+            }));
+            self.flush_answer(&mut answer, until).await?;
+            self.physics(until).await;
+            match std::mem::take(&mut self.held.taken) {
+                Taken::Nothing => return Ok(()),
+                Taken::Failed(e) => return Err(e.into()),
+                Taken::Reply(first) => return self.reply(first).await,
+                Taken::Sync => {
+                    // As `lock_step_frame` does for a SYNC it hands over itself.
+                    self.send_held().await?;
+                    until = self.next_sync_time()?;
+                }
+            }
+        }
     }
 
     /// Send a SYNC's answer at the SYNC's time, then move the clock to `until`: the rig
@@ -657,21 +750,28 @@ pub async fn run_with_stats<P: Plant, B: CanBus>(
 /// received and sent by this task, in the same order and with the same time stamps as
 /// such a run without a worker, bit for bit. Real time runs its physics here.
 /// Gives the rig back.
-pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus>(
+pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus + Send + Sync + 'static>(
     rig: Box<SimRig<P>>,
-    bus: &B,
+    bus: Arc<B>,
     opts: &mut RunOptions,
     stop: impl Future<Output = ()>,
     worker: &PhysicsWorker,
 ) -> (Box<SimRig<P>>, RunnerStats, Result<(), SimError>) {
+    // With frame loss injected the loop must see every frame (the drop generator is its).
+    let take_frames = opts.drop_rate.is_nan() || opts.drop_rate <= 0.0;
+    let job_bus = bus.clone();
     let offload: Offload<'_, P> = Box::new(move |mut rig, mut physics, until| {
+        let bus = job_bus.clone();
         worker.run(move || {
             physics.run(&mut rig, until);
+            if take_frames {
+                physics.take_frames(&mut rig, &*bus);
+            }
             (rig, physics)
         })
     });
     opts.events_at_next_sync = true;
-    let mut l = Loop::new(Home::Boxed(Some(rig)), Some(offload), bus, opts);
+    let mut l = Loop::new(Home::Boxed(Some(rig)), Some(offload), &*bus, opts);
     let r = l.serve(stop).await;
     let rig = match l.home {
         Home::Boxed(b) => b.expect(AWAY),
