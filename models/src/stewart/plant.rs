@@ -237,7 +237,16 @@ impl LeaderMechanics {
         rate: &PoseRate,
         actuator_forces_n: &Vector6<f64>,
     ) -> PoseRate {
-        let (stop, _) = self.stops(&legs.lengths_m, &legs.leg_rates(pose, rate));
+        // The leg rates only matter to a leg beyond its stroke: mostly none is.
+        let beyond = legs
+            .lengths_m
+            .iter()
+            .any(|l| *l < self.stroke.min_length_m || *l > self.stroke.max_length_m);
+        let stop = if beyond {
+            self.stops(&legs.lengths_m, &legs.leg_rates(pose, rate)).0
+        } else {
+            Vector6::zeros()
+        };
         self.dynamics
             .forward_with_legs(legs, pose, rate, &(actuator_forces_n + stop))
             .unwrap_or_else(|_| PoseRate::zeros())
