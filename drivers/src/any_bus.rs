@@ -38,6 +38,13 @@ impl CanBus for AnyBus {
         }
     }
 
+    async fn send_all(&self, frames: &[CanAnyFrame]) -> (usize, Result<(), BusError>) {
+        match self {
+            AnyBus::Virtual(b) => b.send_all(frames).await,
+            AnyBus::SocketCan(b) => b.send_all(frames).await,
+        }
+    }
+
     fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
         match self {
             AnyBus::Virtual(b) => b.try_send(frame),

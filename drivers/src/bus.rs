@@ -47,6 +47,23 @@ pub trait CanBus: Send + Sync {
     /// Sends `frame` if that needs no waiting; [`BusError::TxQueueFull`] otherwise.
     fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError>;
 
+    /// Sends `frames` in order, as [`send`](CanBus::send) would one by one, and stops at
+    /// the first error: how many went out, and that error. The in-process bus queues a
+    /// batch under one lock per receiver (a SYNC's answer is six or seven frames).
+    fn send_all(
+        &self,
+        frames: &[CanAnyFrame],
+    ) -> impl Future<Output = (usize, Result<(), BusError>)> + Send {
+        async move {
+            for (i, f) in frames.iter().enumerate() {
+                if let Err(e) = self.send(f).await {
+                    return (i, Err(e));
+                }
+            }
+            (frames.len(), Ok(()))
+        }
+    }
+
     /// Waits for the next frame. A bus error reported by the controller comes back as
     /// [`BusError::ErrorFrame`]; it is transient, call `recv` again.
     fn recv(&self) -> impl Future<Output = Result<Received, BusError>> + Send;
@@ -67,6 +84,12 @@ pub trait CanBus: Send + Sync {
 impl<T: CanBus + ?Sized> CanBus for &T {
     fn send(&self, frame: &CanAnyFrame) -> impl Future<Output = Result<(), BusError>> + Send {
         (**self).send(frame)
+    }
+    fn send_all(
+        &self,
+        frames: &[CanAnyFrame],
+    ) -> impl Future<Output = (usize, Result<(), BusError>)> + Send {
+        (**self).send_all(frames)
     }
     fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
         (**self).try_send(frame)
@@ -91,6 +114,12 @@ impl<T: CanBus + ?Sized> CanBus for &T {
 impl<T: CanBus + ?Sized> CanBus for Arc<T> {
     fn send(&self, frame: &CanAnyFrame) -> impl Future<Output = Result<(), BusError>> + Send {
         (**self).send(frame)
+    }
+    fn send_all(
+        &self,
+        frames: &[CanAnyFrame],
+    ) -> impl Future<Output = (usize, Result<(), BusError>)> + Send {
+        (**self).send_all(frames)
     }
     fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
         (**self).try_send(frame)

@@ -301,6 +301,52 @@ impl Shared {
         }
         seq
     }
+
+    /// [`Self::deliver`] for several frames in order: the same queues, sequence numbers
+    /// and stamps, with one lock and one wake-up per receiver. With frame loss the frames
+    /// go one by one, so that the loss generator draws as it always does.
+    fn deliver_all(&self, frames: &[CanAnyFrame], from: Option<u64>) {
+        let mut order = lock(&self.order);
+        if order.loss.is_some() || frames.len() < 2 {
+            drop(order);
+            for f in frames {
+                self.deliver(*f, from);
+            }
+            return;
+        }
+        let first_seq = order.next_seq;
+        order.next_seq += frames.len() as u64;
+        let timestamp = self.clock.now();
+        for ep in order.endpoints.iter() {
+            let own = from == Some(ep.id);
+            if own && !ep.own_echo {
+                continue;
+            }
+            let mut q = lock(&ep.queue);
+            let before = q.len();
+            for (k, &frame) in frames.iter().enumerate() {
+                if !IdFilter::list_accepts(&ep.filters, &frame) {
+                    continue;
+                }
+                if q.len() >= ep.capacity {
+                    ep.stats.record_rx_overflow();
+                    continue;
+                }
+                let rx = Received {
+                    frame,
+                    timestamp,
+                    seq: first_seq + k as u64,
+                    kernel_time: None,
+                };
+                q.push_back(Queued { rx, own });
+            }
+            let pushed = q.len() > before;
+            drop(q);
+            if pushed {
+                ep.ready.notify_one();
+            }
+        }
+    }
 }
 
 /// One node's connection to a [`VirtualBus`]. Dropping it detaches it from the bus.
@@ -325,6 +371,34 @@ impl VirtualEndpoint {
     /// Puts `frame` on the bus now and returns its global sequence number. Never waits;
     /// fails only for frames the bus cannot carry (FD on a classic bus, error frames).
     pub fn send_now(&self, frame: &CanAnyFrame) -> Result<u64, BusError> {
+        self.sendable(frame)?;
+        let seq = self.bus.deliver(*frame, Some(self.state.id));
+        self.state.stats.record_tx(frame);
+        self.bus.wire.record_tx(frame);
+        Ok(seq)
+    }
+
+    /// [`Self::send_now`] for several frames in order, stopping at the first the bus
+    /// cannot carry: how many went out, and the error.
+    pub fn send_all_now(&self, frames: &[CanAnyFrame]) -> (usize, Result<(), BusError>) {
+        let mut result = Ok(());
+        let mut ok = frames.len();
+        for (i, f) in frames.iter().enumerate() {
+            if let Err(e) = self.sendable(f) {
+                (ok, result) = (i, Err(e));
+                break;
+            }
+        }
+        self.bus.deliver_all(&frames[..ok], Some(self.state.id));
+        for f in &frames[..ok] {
+            self.state.stats.record_tx(f);
+            self.bus.wire.record_tx(f);
+        }
+        (ok, result)
+    }
+
+    /// `Ok` for a frame this bus carries; else the error, counted as a failed send.
+    fn sendable(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
         match frame {
             CanAnyFrame::Error(_) => {
                 self.state.stats.record_tx_failure();
@@ -340,10 +414,7 @@ impl VirtualEndpoint {
             }
             _ => {}
         }
-        let seq = self.bus.deliver(*frame, Some(self.state.id));
-        self.state.stats.record_tx(frame);
-        self.bus.wire.record_tx(frame);
-        Ok(seq)
+        Ok(())
     }
 
     /// Frames waiting in this endpoint's queue.
@@ -385,6 +456,11 @@ impl CanBus for VirtualEndpoint {
         // in a tight loop still lets the receivers on its worker run.
         tokio::task::coop::consume_budget().await;
         self.send_now(frame).map(|_| ())
+    }
+
+    async fn send_all(&self, frames: &[CanAnyFrame]) -> (usize, Result<(), BusError>) {
+        tokio::task::coop::consume_budget().await;
+        self.send_all_now(frames)
     }
 
     fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
@@ -473,6 +549,77 @@ mod tests {
             .map(|r| r.timestamp)
             .collect();
         assert_eq!(t, [Instant::from_micros(100), Instant::from_micros(1100)]);
+    }
+
+    #[test]
+    fn a_batch_arrives_as_its_frames_sent_one_by_one() {
+        use socketcan::CanFdFrame;
+        // Receivers of every kind: all frames, filtered, a short queue, the sender's echo.
+        let run = |batched: bool| {
+            let clock = ManualClock::new(Instant::from_micros(7));
+            let bus = VirtualBus::builder("b").fd(false).clock(clock).build();
+            let tx = bus.endpoint_with(
+                "tx",
+                EndpointConfig {
+                    own_echo: true,
+                    ..EndpointConfig::default()
+                },
+            );
+            let all = bus.endpoint("all");
+            let odd = bus.endpoint_with(
+                "odd",
+                EndpointConfig {
+                    filters: vec![IdFilter::standard(0x101, 0x001)],
+                    ..EndpointConfig::default()
+                },
+            );
+            let short = bus.endpoint_with(
+                "short",
+                EndpointConfig {
+                    queue_capacity: Some(5),
+                    ..EndpointConfig::default()
+                },
+            );
+            let fd: CanAnyFrame = CanFdFrame::new(StandardId::new(0x300).unwrap(), &[0; 12])
+                .unwrap()
+                .into();
+            let mut frames: Vec<CanAnyFrame> =
+                (0..8u16).map(|i| frame(0x100 + i, &[i as u8])).collect();
+            frames.insert(6, fd); // a classic bus cannot carry it: the batch stops there
+            let sent = if batched {
+                tx.send_all_now(&frames)
+            } else {
+                let mut n = 0;
+                let mut r = Ok(());
+                for f in &frames {
+                    if let Err(e) = tx.send_now(f) {
+                        r = Err(e);
+                        break;
+                    }
+                    n += 1;
+                }
+                (n, r)
+            };
+            let queue = |ep: &VirtualEndpoint| {
+                std::iter::from_fn(|| ep.try_recv().unwrap())
+                    .map(|r| (r.frame, r.seq, r.timestamp))
+                    .collect::<Vec<_>>()
+            };
+            let stats = |ep: &VirtualEndpoint| format!("{:?}", ep.stats());
+            (
+                (sent.0, sent.1.map_err(|e| e.to_string())),
+                [queue(&tx), queue(&all), queue(&odd), queue(&short)],
+                [stats(&tx), stats(&all), stats(&odd), stats(&short)],
+                format!("{:?}", bus.stats()),
+            )
+        };
+        let (one_by_one, batched) = (run(false), run(true));
+        assert_eq!(batched, one_by_one);
+        assert_eq!(batched.0 .0, 6, "up to the FD frame");
+        assert!(batched.0 .1.is_err());
+        assert_eq!(batched.1[1].len(), 6);
+        assert_eq!(batched.1[2].len(), 3, "the odd ids");
+        assert_eq!(batched.1[3].len(), 5, "the short queue's capacity");
     }
 
     #[test]

@@ -46,6 +46,8 @@ pub struct Cia402Rig<B: CanBus> {
     lockstep_cycles: u64,
     last_feedback_in: Option<TokioInstant>,
     stats: TimingStats,
+    /// [`Self::flush`]'s batch, kept for its capacity.
+    outgoing: Vec<CanAnyFrame>,
 }
 
 impl<B: CanBus> Cia402Rig<B> {
@@ -73,6 +75,7 @@ impl<B: CanBus> Cia402Rig<B> {
             rt_next: 0,
             lockstep_cycles: 0,
             last_feedback_in: None,
+            outgoing: Vec::new(),
             stats,
         }
     }
@@ -167,16 +170,30 @@ impl<B: CanBus> Cia402Rig<B> {
     /// [`TimingStats::send_failures`], and the cyclic protocol sends its successor next
     /// cycle.
     pub(crate) async fn flush(&mut self) -> Result<(), BusError> {
+        // In one batch (a cycle's RPDOs and SYNC), as frame by frame.
+        let mut frames = std::mem::take(&mut self.outgoing);
+        frames.clear();
         while let Some(m) = self.core.poll_transmit() {
-            if let Some(f) = m.to_frame::<CanAnyFrame>() {
-                match self.bus.send(&f).await {
-                    Ok(()) => {}
-                    Err(e) if e.is_transient() => self.stats.send_failures += 1,
-                    Err(e) => return Err(e),
+            frames.extend(m.to_frame::<CanAnyFrame>());
+        }
+        let mut rest = &frames[..];
+        let mut result = Ok(());
+        while !rest.is_empty() {
+            let (sent, r) = self.bus.send_all(rest).await;
+            match r {
+                Ok(()) => break,
+                Err(e) if e.is_transient() => {
+                    self.stats.send_failures += 1;
+                    rest = rest.get(sent + 1..).unwrap_or_default();
+                }
+                Err(e) => {
+                    result = Err(e);
+                    break;
                 }
             }
         }
-        Ok(())
+        self.outgoing = frames;
+        result
     }
 
     /// Whether a receive error ends the cycle: everything but transient errors, and a

@@ -611,8 +611,25 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     }
 
     async fn send_all(&mut self, frames: &[CanAnyFrame]) -> Result<(), SimError> {
-        for f in frames {
-            self.send(f).await?;
+        if self.drop_out.rate > 0.0 {
+            for f in frames {
+                self.send(f).await?;
+            }
+            return Ok(());
+        }
+        // As `send` frame by frame, in one batch.
+        let mut rest = frames;
+        while !rest.is_empty() {
+            let (sent, r) = self.bus.send_all(rest).await;
+            self.stats.frames_out += sent as u64;
+            match r {
+                Ok(()) => return Ok(()),
+                Err(e) if e.is_transient() => {
+                    self.stats.bus_errors += 1;
+                    rest = rest.get(sent + 1..).unwrap_or_default();
+                }
+                Err(e) => return Err(e.into()),
+            }
         }
         Ok(())
     }
