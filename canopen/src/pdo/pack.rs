@@ -97,7 +97,7 @@ impl Located {
     }
 }
 
-/// [`pack`] with the entries [`Located`]: the same bytes and the same errors.
+/// [`pack`] with the entries [`Located`] beforehand.
 pub fn pack_located<const N: usize, const B: usize>(
     od: &ObjectDictionary<N, B>,
     cfg: &PdoConfig,
@@ -118,7 +118,7 @@ pub fn pack_located<const N: usize, const B: usize>(
     Ok((buf, pos.div_ceil(8)))
 }
 
-/// [`unpack`] with the entries [`Located`]: the same stores and the same errors.
+/// [`unpack`] with the entries [`Located`] beforehand.
 pub fn unpack_located<const N: usize, const B: usize>(
     od: &mut ObjectDictionary<N, B>,
     cfg: &PdoConfig,
@@ -161,19 +161,7 @@ pub fn pack<const N: usize, const B: usize>(
     od: &ObjectDictionary<N, B>,
     cfg: &PdoConfig,
 ) -> Result<([u8; 8], usize), PdoError> {
-    layout_ok(cfg)?;
-    let mut buf = [0u8; 8];
-    let mut pos = 0usize;
-    for e in cfg.mapped() {
-        let raw = if DataType::dummy(e.index).is_some() {
-            0
-        } else {
-            od.raw(e.index, e.sub)?
-        };
-        put_bits(&mut buf, pos, e.bits.into(), raw);
-        pos += usize::from(e.bits);
-    }
-    Ok((buf, pos.div_ceil(8)))
+    pack_located(od, cfg, &Located::find(od, cfg))
 }
 
 /// Store received PDO `data` into `od` per `cfg`: all entries or none. Bytes beyond the
@@ -183,31 +171,8 @@ pub fn unpack<const N: usize, const B: usize>(
     cfg: &PdoConfig,
     data: &[u8],
 ) -> Result<(), PdoError> {
-    layout_ok(cfg)?;
-    let mapped = cfg.len_bytes();
-    if data.len() < mapped {
-        return Err(PdoError::TooShort {
-            mapped,
-            got: data.len(),
-        });
-    }
-    let mut buf = [0u8; 8];
-    let n = data.len().min(8);
-    buf[..n].copy_from_slice(&data[..n]);
-    // First pass: every target exists and is a scalar, so the second cannot fail halfway.
-    for e in cfg.mapped() {
-        if DataType::dummy(e.index).is_none() {
-            od.raw(e.index, e.sub)?;
-        }
-    }
-    let mut pos = 0usize;
-    for e in cfg.mapped() {
-        if DataType::dummy(e.index).is_none() {
-            od.set_raw(e.index, e.sub, get_bits(&buf, pos, e.bits.into()))?;
-        }
-        pos += usize::from(e.bits);
-    }
-    Ok(())
+    let at = Located::find(od, cfg);
+    unpack_located(od, cfg, &at, data)
 }
 
 #[cfg(test)]

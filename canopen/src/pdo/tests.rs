@@ -300,7 +300,7 @@ fn pdo_object_of_any_index_never_overflows() {
 }
 
 #[test]
-fn located_pack_and_unpack_are_pack_and_unpack() {
+fn entries_located_once_serve_whatever_the_values() {
     // Mappings of every kind: real objects, dummies, a missing object, a missing
     // sub-index, a non-scalar... at odd bit lengths and offsets, with short frames.
     let entries = [
@@ -326,11 +326,12 @@ fn located_pack_and_unpack_are_pack_and_unpack() {
         for k in 0..usize::from(cfg.count) {
             cfg.entries[k] = entries[next() as usize % entries.len()];
         }
+        // Found on a dictionary at its defaults, used on one with other values.
+        let at = Located::find(&od(), &cfg);
         let mut a = od();
         a.write_i32(0x6064, 0, next() as i32).unwrap();
         a.write_u16(0x6041, 0, next() as u16).unwrap();
         let mut b = a.clone();
-        let at = Located::find(&a, &cfg);
         assert_eq!(pack_located(&a, &cfg, &at), pack(&a, &cfg), "{cfg:?}");
         let mut frame = [0u8; 8];
         frame.iter_mut().for_each(|x| *x = next() as u8);
