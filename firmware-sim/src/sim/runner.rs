@@ -763,9 +763,11 @@ pub async fn run_with_stats<P: Plant, B: CanBus>(
 
 /// [`run_with_stats`] with the rig's lock-step SYNC work on `worker`: from a SYNC to the
 /// next the rig is on the worker thread and this task yields, so that another rig on this
-/// thread runs at the same time. Sets [`RunOptions::events_at_next_sync`]: frames are
-/// received and sent by this task, in the same order and with the same time stamps as
-/// such a run without a worker, bit for bit. Real time runs its physics here.
+/// thread runs at the same time. After the physics the job also hands the rig the frames
+/// that arrived meanwhile, up to the next SYNC (not with frame loss injected: the drop
+/// generator is this task's). Sets [`RunOptions::events_at_next_sync`]: frames are sent by
+/// this task, and the bus sees the same frames in the same order with the same time stamps
+/// as in such a run without a worker, bit for bit. Real time runs its physics here.
 /// Gives the rig back.
 pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus + Send + Sync + 'static>(
     rig: Box<SimRig<P>>,
