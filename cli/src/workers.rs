@@ -185,6 +185,15 @@ struct LogDrain {
 impl LogDrain {
     /// Up to [`LOG_PIECE_FRAMES`] frames from the endpoint into the log.
     fn piece(&self, rec: &mut Recorder) {
+        // The claim goes even if writing panics: else the last frames would never get a
+        // piece and the logger would wait for them for ever (the panic is raised at finish).
+        struct Release<'a>(&'a AtomicUsize);
+        impl Drop for Release<'_> {
+            fn drop(&mut self) {
+                self.0.fetch_sub(LOG_PIECE_FRAMES, Ordering::AcqRel);
+            }
+        }
+        let _release = Release(&self.claimed);
         for _ in 0..LOG_PIECE_FRAMES {
             match self.endpoint.try_recv() {
                 Ok(Some(rx)) => log_frame(rec, self.iface, &rx),
@@ -200,7 +209,6 @@ impl LogDrain {
                 }
             }
         }
-        self.claimed.fetch_sub(LOG_PIECE_FRAMES, Ordering::AcqRel);
     }
 
     fn failure(&self) -> Option<String> {

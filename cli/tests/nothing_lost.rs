@@ -155,6 +155,35 @@ fn a_fault_stop_is_exit_1_naming_bus_and_node_with_outputs_flushed() {
 }
 
 #[test]
+fn a_follower_simulator_panicking_on_the_physics_worker_is_caught_too() {
+    // The follower's runner on the physics worker (whether its job chains SYNCs here
+    // depends on timing; `a_worker_taking_sync_after_sync_still_looks_at_its_stop` in
+    // firmware-sim covers that part).
+    let s = Setup::new(|c| c.to_string());
+    let mut args = s.demo_args();
+    args.extend([
+        "--physics-worker",
+        "on",
+        "--inject-panic",
+        "follower-sim@0.5",
+    ]);
+    let out = run_tether(&args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("the follower simulator panicked"), "{err}");
+    let sum = summary(&s.out);
+    assert_eq!(sum["outcome"], "stopped", "{sum}");
+    assert!(
+        sum["simulators"][1]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("panicked")),
+        "{sum}"
+    );
+    assert_eq!(sum["safe_stop"]["unreachable"][0][0], "follower", "{sum}");
+    outputs_are_complete(&s.out, &sum);
+}
+
+#[test]
 fn a_panicking_simulator_is_exit_1_with_outputs_flushed() {
     let s = Setup::new(|c| c.to_string());
     let mut args = s.demo_args();

@@ -302,9 +302,11 @@ impl Shared {
         seq
     }
 
-    /// [`Self::deliver`] for several frames in order: the same queues, sequence numbers
-    /// and stamps, with one lock and one wake-up per receiver. With frame loss the frames
-    /// go one by one, so that the loss generator draws as it always does.
+    /// [`Self::deliver`] for several frames in order: the same queues and sequence numbers,
+    /// with one lock and one wake-up per receiver. The batch is stamped once: the same
+    /// stamps as frame by frame with a clock that does not move meanwhile (the lock-step
+    /// one), the same instant for the whole batch with a running clock. With frame loss
+    /// the frames go one by one, so that the loss generator draws as it always does.
     fn deliver_all(&self, frames: &[CanAnyFrame], from: Option<u64>) {
         let mut order = lock(&self.order);
         if order.loss.is_some() || frames.len() < 2 {

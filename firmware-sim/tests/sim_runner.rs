@@ -323,6 +323,99 @@ fn events_at_the_next_sync_keep_what_the_host_reads_and_fix_the_bus_order() {
 }
 
 #[test]
+fn a_period_off_the_physics_step_stamps_frames_where_the_rig_is() {
+    // 1.05 ms is ten and a half 100 µs steps: each SYNC's physics ends on a step, short
+    // of the period, and the frames sent meanwhile carry that time, never a later one.
+    let step_us = (support::settings().physics_step_s * 1e6).round() as u64;
+    let (_, bus_inline, report_inline) = scripted_run_deferred(false, 1050, 100);
+    let (_, bus_worker, report_worker) = scripted_run_deferred(true, 1050, 100);
+    assert_eq!(bus_worker, bus_inline);
+    assert_eq!(report_worker, report_inline);
+    assert!(bus_inline.windows(2).all(|w| w[0].2 <= w[1].2), "monotonic");
+    let syncs: Vec<u64> = bus_inline
+        .iter()
+        .filter(|f| f.0 == 0x080)
+        .map(|f| f.2)
+        .collect();
+    assert_eq!(syncs.len(), 100);
+    assert!(
+        bus_inline.iter().all(|f| f.2 % step_us == 0),
+        "every stamp on a physics step"
+    );
+    // Each SYNC comes when the rig has run its whole steps since the last one: ten, so a
+    // period off the step runs short (the rig does not carry the half step over).
+    assert!(
+        syncs.windows(2).all(|w| w[1] - w[0] == 10 * step_us),
+        "{:?}",
+        &syncs[..8]
+    );
+}
+
+#[test]
+fn a_worker_taking_sync_after_sync_still_looks_at_its_stop() {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::Arc;
+    use tether_firmware_sim::sim::worker::PhysicsWorker;
+    // Fifty SYNCs queued before the runner starts: after each SYNC's physics the worker
+    // finds the next one queued and takes it, so the loop never sees an empty queue. It
+    // must look at `stop` between them all the same (an injected failure waits there).
+    struct CountedStop {
+        polls: Arc<AtomicUsize>,
+        done: Arc<AtomicBool>,
+    }
+    impl std::future::Future for CountedStop {
+        type Output = ();
+        fn poll(
+            self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+        ) -> std::task::Poll<()> {
+            self.polls.fetch_add(1, Ordering::Relaxed);
+            if self.done.load(Ordering::Relaxed) {
+                return std::task::Poll::Ready(());
+            }
+            cx.waker().wake_by_ref();
+            std::task::Poll::Pending
+        }
+    }
+    let clock = ManualClock::new(Instant::ZERO);
+    let bus = VirtualBus::builder("leader").clock(clock.clone()).build();
+    let sim_ep = Arc::new(bus.endpoint("sim"));
+    let host_ep = bus.endpoint("host");
+    let sync = CanAnyFrame::new(tether_hal::can::StandardId::new(0x080).unwrap(), &[]).unwrap();
+    for _ in 0..50 {
+        host_ep.try_send(&sync).unwrap();
+    }
+    let (polls, done) = (
+        Arc::new(AtomicUsize::new(0)),
+        Arc::new(AtomicBool::new(false)),
+    );
+    let stop = CountedStop {
+        polls: polls.clone(),
+        done: done.clone(),
+    };
+    let worker = PhysicsWorker::start("test-physics").unwrap();
+    let mut opts = RunOptions::new(Mode::LockStep);
+    opts.clock = Some(clock.clone());
+    opts.fallback_period = Some(Duration::from_millis(1));
+    let (rig, stats) = rt().block_on(async {
+        let run = runner::run_on_worker(Box::new(leader()), sim_ep, &mut opts, stop, &worker);
+        let stopper = async {
+            while clock.now() < Instant::from_micros(50_000) {
+                tokio::task::yield_now().await;
+            }
+            done.store(true, Ordering::Relaxed);
+        };
+        let ((rig, stats, r), ()) = tokio::join!(run, stopper);
+        r.unwrap();
+        (rig, stats)
+    });
+    assert_eq!(stats.syncs, 50);
+    assert_eq!(rig.time(), Instant::from_micros(50_000));
+    let polls = polls.load(Ordering::Relaxed);
+    assert!(polls >= 49, "stop looked at {polls} times in 50 SYNCs");
+}
+
+#[test]
 fn lock_step_advances_one_0x1006_period_per_sync() {
     let (_, report) = scripted_run(2000, 50);
     assert_eq!(report.sim_time, Instant::from_micros(100_000));

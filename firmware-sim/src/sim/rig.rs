@@ -201,6 +201,16 @@ impl<P: Plant> SimRig<P> {
         self.time
     }
 
+    /// The time [`Self::advance_to`]`(t)` leaves the rig at: it runs whole physics steps,
+    /// so the last step boundary at or before `t` (now, if `t` is not a step away).
+    pub fn time_reached_by(&self, t: Instant) -> Instant {
+        let step = u64::try_from(self.step.as_nanos())
+            .unwrap_or(u64::MAX)
+            .max(1);
+        let steps = t.as_nanos().saturating_sub(self.time.as_nanos()) / step;
+        Instant::from_nanos(self.time.as_nanos() + steps * step)
+    }
+
     /// The plant.
     pub fn plant(&self) -> &P {
         &self.plant

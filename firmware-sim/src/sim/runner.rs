@@ -313,6 +313,9 @@ struct Loop<'a, P: Plant, B: CanBus> {
     held: Physics,
     /// A SYNC's answer, sent at once (a buffer kept for its capacity).
     answer: Vec<CanAnyFrame>,
+    /// A SYNC the physics worker took and handed to the rig, with the time it runs to:
+    /// [`Loop::lock_step`] goes on with it.
+    taken_sync: Option<Instant>,
 }
 
 /// A rig's physics from one SYNC to the next with [`RunOptions::events_at_next_sync`]:
@@ -567,25 +570,24 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     }
 
     /// [`RunOptions::events_at_next_sync`], a SYNC handed to the rig: send its answer, run
-    /// the physics to `until`, and go on as the frames the worker took ask (SYNC after
-    /// SYNC while the host keeps up).
-    async fn answer_and_run(&mut self, mut until: Instant) -> Result<(), SimError> {
-        loop {
-            let mut answer = std::mem::take(&mut self.answer);
-            answer.extend(std::iter::from_fn(|| {
-                self.rig().poll_transmit::<CanAnyFrame>()
-            }));
-            self.flush_answer(&mut answer, until).await?;
-            self.physics(until).await;
-            match std::mem::take(&mut self.held.taken) {
-                Taken::Nothing => return Ok(()),
-                Taken::Failed(e) => return Err(e.into()),
-                Taken::Reply(first) => return self.reply(first).await,
-                Taken::Sync => {
-                    // As `lock_step_frame` does for a SYNC it hands over itself.
-                    self.send_held().await?;
-                    until = self.next_sync_time()?;
-                }
+    /// the physics to `until`, and go on as the frames the worker took ask. A SYNC it took
+    /// is left in [`Loop::taken_sync`] for the loop, which looks at its stop first.
+    async fn answer_and_run(&mut self, until: Instant) -> Result<(), SimError> {
+        let mut answer = std::mem::take(&mut self.answer);
+        answer.extend(std::iter::from_fn(|| {
+            self.rig().poll_transmit::<CanAnyFrame>()
+        }));
+        self.flush_answer(&mut answer, until).await?;
+        self.physics(until).await;
+        match std::mem::take(&mut self.held.taken) {
+            Taken::Nothing => Ok(()),
+            Taken::Failed(e) => Err(e.into()),
+            Taken::Reply(first) => self.reply(first).await,
+            Taken::Sync => {
+                // As `lock_step_frame` does for a SYNC it hands over itself.
+                self.send_held().await?;
+                self.taken_sync = Some(self.next_sync_time()?);
+                Ok(())
             }
         }
     }
@@ -605,7 +607,8 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         answer.clear();
         self.answer = std::mem::take(answer);
         if let Some(c) = &self.opts.clock {
-            c.set(until);
+            // Whole physics steps: where the rig will be, `until` rounded down to a step.
+            c.set(self.rig_ref().time_reached_by(until));
         }
         sent
     }
@@ -636,6 +639,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
 
     async fn lock_step(&mut self, stop: impl Future<Output = ()>) -> Result<(), SimError> {
         let mut stop = pin!(stop);
+        let mut stopped = false;
         loop {
             let r = tokio::select! {
                 biased;
@@ -648,10 +652,26 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
                 if let Some(f) = self.receive(r)? {
                     self.lock_step_frame(f).await?;
                 }
+                // A SYNC the worker took: go on with it, after a look at `stop` (a worker
+                // keeping up with the host takes SYNC after SYNC, and an injected failure
+                // waits in `stop`). A stop seen here ends the run after the frames already
+                // queued, as one seen at an empty queue does.
+                while let Some(until) = self.taken_sync.take() {
+                    if !stopped {
+                        stopped = std::future::poll_fn(|cx| {
+                            std::task::Poll::Ready(stop.as_mut().poll(cx).is_ready())
+                        })
+                        .await;
+                    }
+                    self.answer_and_run(until).await?;
+                }
                 // Frames already queued are taken before `stop` is looked at again: fewer
                 // polls (a cycle brings four frames), and the same frames either way,
                 // since a stop only comes once the queue is empty.
                 next = self.bus.try_recv().transpose();
+            }
+            if stopped {
+                return self.send_held().await;
             }
         }
     }
@@ -817,6 +837,7 @@ impl<'a, P: Plant, B: CanBus> Loop<'a, P, B> {
             last_warning: None,
             held: Physics::default(),
             answer: Vec::new(),
+            taken_sync: None,
         }
     }
 
