@@ -29,6 +29,47 @@ pub struct Received {
     pub kernel_time: Option<SystemTime>,
 }
 
+/// What [`send_all_past_transient`] did.
+#[derive(Debug)]
+pub struct BatchSent {
+    /// Frames that went out.
+    pub sent: usize,
+    /// Frames skipped for a transient error (each counted once).
+    pub transient: usize,
+    /// The error that ended the batch early, if one did (never a transient one).
+    pub result: Result<(), BusError>,
+}
+
+/// Send `frames` as a batch ([`CanBus::send_all`]), going on past transient errors: what a
+/// loop of `send` that counts and skips them does, frame for frame.
+pub async fn send_all_past_transient<B: CanBus + ?Sized>(
+    bus: &B,
+    frames: &[CanAnyFrame],
+) -> BatchSent {
+    let mut done = BatchSent {
+        sent: 0,
+        transient: 0,
+        result: Ok(()),
+    };
+    let mut rest = frames;
+    while !rest.is_empty() {
+        let (sent, r) = bus.send_all(rest).await;
+        done.sent += sent;
+        match r {
+            Ok(()) => break,
+            Err(e) if e.is_transient() => {
+                done.transient += 1;
+                rest = rest.get(sent + 1..).unwrap_or_default();
+            }
+            Err(e) => {
+                done.result = Err(e);
+                break;
+            }
+        }
+    }
+    done
+}
+
 /// A CAN transport: the in-process [`VirtualBus`](crate::VirtualBus) endpoint, a
 /// [`SocketCanBus`](crate::SocketCanBus), or [`AnyBus`](crate::AnyBus) choosing between
 /// them at run time.
@@ -209,6 +250,75 @@ mod tests {
 
     fn sid(raw: u16) -> Id {
         Id::Standard(StandardId::new(raw).unwrap())
+    }
+
+    /// Refuses the frames whose first data byte is in `transient` (queue full) or is 0xFF
+    /// (fatal); logs what it accepted.
+    struct Picky {
+        transient: Vec<u8>,
+        sent: std::sync::Mutex<Vec<u8>>,
+    }
+
+    impl CanBus for Picky {
+        async fn send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
+            let b = frame.data()[0];
+            if self.transient.contains(&b) {
+                return Err(BusError::TxQueueFull {
+                    bus: "picky".into(),
+                });
+            }
+            if b == 0xFF {
+                return Err(BusError::FdNotSupported {
+                    bus: "picky".into(),
+                });
+            }
+            self.sent.lock().unwrap().push(b);
+            Ok(())
+        }
+        fn try_send(&self, _: &CanAnyFrame) -> Result<(), BusError> {
+            unreachable!("not used")
+        }
+        async fn recv(&self) -> Result<Received, BusError> {
+            std::future::pending().await
+        }
+        fn try_recv(&self) -> Result<Option<Received>, BusError> {
+            Ok(None)
+        }
+        fn stats(&self) -> BusStats {
+            BusStats::default()
+        }
+        fn name(&self) -> &str {
+            "picky"
+        }
+        fn supports_fd(&self) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn a_batch_goes_on_past_transient_errors_and_stops_at_a_fatal_one() {
+        let frames: Vec<CanAnyFrame> = [1u8, 2, 3, 4, 5, 0xFF, 7]
+            .iter()
+            .map(|&b| {
+                CanFrame::new(StandardId::new(0x100).unwrap(), &[b])
+                    .unwrap()
+                    .into()
+            })
+            .collect();
+        let bus = Picky {
+            transient: vec![2, 3, 5],
+            sent: std::sync::Mutex::new(Vec::new()),
+        };
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        let done = rt.block_on(send_all_past_transient(&bus, &frames));
+        assert_eq!(*bus.sent.lock().unwrap(), [1, 4]);
+        assert_eq!((done.sent, done.transient), (2, 3));
+        assert!(matches!(done.result, Err(BusError::FdNotSupported { .. })));
+        let done = rt.block_on(send_all_past_transient(&bus, &frames[..5]));
+        assert_eq!((done.sent, done.transient), (2, 3));
+        assert!(done.result.is_ok(), "a transient error last ends nothing");
     }
 
     #[test]

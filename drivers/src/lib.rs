@@ -31,7 +31,7 @@ pub mod stats;
 pub mod virtual_bus;
 
 pub use any_bus::AnyBus;
-pub use bus::{CanBus, IdFilter, Received};
+pub use bus::{send_all_past_transient, BatchSent, CanBus, IdFilter, Received};
 pub use clock::{Clock, ManualClock, MonotonicClock, SharedClock, TokioClock};
 pub use error::BusError;
 pub use socketcan;

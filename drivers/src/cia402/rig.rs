@@ -176,24 +176,10 @@ impl<B: CanBus> Cia402Rig<B> {
         while let Some(m) = self.core.poll_transmit() {
             frames.extend(m.to_frame::<CanAnyFrame>());
         }
-        let mut rest = &frames[..];
-        let mut result = Ok(());
-        while !rest.is_empty() {
-            let (sent, r) = self.bus.send_all(rest).await;
-            match r {
-                Ok(()) => break,
-                Err(e) if e.is_transient() => {
-                    self.stats.send_failures += 1;
-                    rest = rest.get(sent + 1..).unwrap_or_default();
-                }
-                Err(e) => {
-                    result = Err(e);
-                    break;
-                }
-            }
-        }
+        let done = crate::bus::send_all_past_transient(&self.bus, &frames).await;
+        self.stats.send_failures += done.transient as u64;
         self.outgoing = frames;
-        result
+        done.result
     }
 
     /// Whether a receive error ends the cycle: everything but transient errors, and a

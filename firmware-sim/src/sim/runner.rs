@@ -462,20 +462,32 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         if self.held.queued.is_empty() {
             return Ok(());
         }
-        if let Some(c) = &self.opts.clock {
-            c.set(self.rig_ref().time());
-        }
+        self.stamp_at_rig_time();
         let held = std::mem::take(&mut self.held.queued);
-        let sent = self.send_all(&held).await;
+        let (held, sent) = self.send_kept(held).await;
         self.held.queued = held;
-        self.held.queued.clear();
         sent
     }
 
-    async fn flush(&mut self) -> Result<(), SimError> {
+    /// Lock-step: what is sent next is stamped with the rig's time.
+    fn stamp_at_rig_time(&self) {
         if let Some(c) = &self.opts.clock {
             c.set(self.rig_ref().time());
         }
+    }
+
+    /// Send a buffer's frames and hand the buffer back empty, for its capacity.
+    async fn send_kept(
+        &mut self,
+        mut frames: Vec<CanAnyFrame>,
+    ) -> (Vec<CanAnyFrame>, Result<(), SimError>) {
+        let sent = self.send_all(&frames).await;
+        frames.clear();
+        (frames, sent)
+    }
+
+    async fn flush(&mut self) -> Result<(), SimError> {
+        self.stamp_at_rig_time();
         while let Some(f) = self.rig().poll_transmit::<CanAnyFrame>() {
             self.send(&f).await?;
         }
@@ -562,9 +574,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     /// The reply follows what the rig queued before it.
     async fn reply(&mut self, first: CanAnyFrame) -> Result<(), SimError> {
         self.send_held().await?;
-        if let Some(c) = &self.opts.clock {
-            c.set(self.rig_ref().time());
-        }
+        self.stamp_at_rig_time();
         self.send(&first).await?;
         self.flush().await
     }
@@ -573,11 +583,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     /// the physics to `until`, and go on as the frames the worker took ask. A SYNC it took
     /// is left in [`Loop::taken_sync`] for the loop, which looks at its stop first.
     async fn answer_and_run(&mut self, until: Instant) -> Result<(), SimError> {
-        let mut answer = std::mem::take(&mut self.answer);
-        answer.extend(std::iter::from_fn(|| {
-            self.rig().poll_transmit::<CanAnyFrame>()
-        }));
-        self.flush_answer(&mut answer, until).await?;
+        self.flush_answer(until).await?;
         self.physics(until).await;
         match std::mem::take(&mut self.held.taken) {
             Taken::Nothing => Ok(()),
@@ -592,20 +598,18 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         }
     }
 
-    /// Send a SYNC's answer at the SYNC's time, then move the clock to `until`: the rig
-    /// is going there, and whatever is sent from now on (the host's RPDOs and next SYNC,
-    /// the held frames) is stamped there, whether or not the physics has run yet.
-    async fn flush_answer(
-        &mut self,
-        answer: &mut Vec<CanAnyFrame>,
-        until: Instant,
-    ) -> Result<(), SimError> {
-        if let Some(c) = &self.opts.clock {
-            c.set(self.rig_ref().time());
-        }
-        let sent = self.send_all(answer).await;
-        answer.clear();
-        self.answer = std::mem::take(answer);
+    /// Send a SYNC's answer (what the rig queued on it) at the SYNC's time, then move the
+    /// clock to where the rig's run to `until` will end: whatever is sent from now on (the
+    /// host's RPDOs and next SYNC, the held frames) is stamped there, whether or not the
+    /// physics has run yet.
+    async fn flush_answer(&mut self, until: Instant) -> Result<(), SimError> {
+        let mut answer = std::mem::take(&mut self.answer);
+        answer.extend(std::iter::from_fn(|| {
+            self.rig().poll_transmit::<CanAnyFrame>()
+        }));
+        self.stamp_at_rig_time();
+        let (answer, sent) = self.send_kept(answer).await;
+        self.answer = answer;
         if let Some(c) = &self.opts.clock {
             // Whole physics steps: where the rig will be, `until` rounded down to a step.
             c.set(self.rig_ref().time_reached_by(until));
@@ -621,20 +625,10 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
             return Ok(());
         }
         // As `send` frame by frame, in one batch.
-        let mut rest = frames;
-        while !rest.is_empty() {
-            let (sent, r) = self.bus.send_all(rest).await;
-            self.stats.frames_out += sent as u64;
-            match r {
-                Ok(()) => return Ok(()),
-                Err(e) if e.is_transient() => {
-                    self.stats.bus_errors += 1;
-                    rest = rest.get(sent + 1..).unwrap_or_default();
-                }
-                Err(e) => return Err(e.into()),
-            }
-        }
-        Ok(())
+        let done = tether_drivers::send_all_past_transient(self.bus, frames).await;
+        self.stats.frames_out += done.sent as u64;
+        self.stats.bus_errors += done.transient as u64;
+        done.result.map_err(SimError::from)
     }
 
     async fn lock_step(&mut self, stop: impl Future<Output = ()>) -> Result<(), SimError> {
