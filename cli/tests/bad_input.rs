@@ -79,6 +79,23 @@ fn out_of_range_numbers_name_the_key_and_the_range() {
 }
 
 #[test]
+fn a_sync_period_between_two_physics_steps_names_the_key_and_the_step() {
+    // 2050 µs is in range but not a whole number of the drives' 100 µs loop steps: the
+    // drives would refuse it at bring-up (0x1006); in-process it is refused before that.
+    let s = Setup::new(|c| c.replace("period_us = 2000", "period_us = 2050"));
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "run.toml",
+            "key `run.period_us`",
+            "`leader.sim`'s physics steps (100 µs)",
+            "found 2050 µs",
+        ],
+    );
+}
+
+#[test]
 fn a_missing_rig_file_names_the_key_that_names_it() {
     let s = Setup::new(|c| c.replace("leader-sim.toml", "no-such-sim.toml"));
     refused(

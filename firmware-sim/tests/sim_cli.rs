@@ -102,5 +102,15 @@ fn bad_flags_exit_2_and_say_which() {
         2,
         &["--period-ms"],
     );
+    // The drives step in 0.1 ms; 2.05 ms would run each cycle short (before any bus opens).
+    fails_with(
+        &["--rig", "leader", "--bus", "vcan0", "--period-ms", "2.05"],
+        2,
+        &[
+            "--period-ms 2.05",
+            "leader rig's physics steps (0.1 ms",
+            "20.500 steps",
+        ],
+    );
     fails_with(&["--mode", "fast", "--rig", "leader"], 2, &["fast"]);
 }

@@ -136,12 +136,24 @@ fn rt() -> tokio::runtime::Runtime {
         .unwrap()
 }
 
-/// Bring-up with 0x1006 = `period_us`, leg 2 in CSV at 700 rad/s, then `cycles` SYNCs.
-async fn script(host: &mut Host, period_us: u32, cycles: usize) {
+/// Where a lock-step runner takes its period from.
+#[derive(Clone, Copy)]
+enum Period {
+    /// The host writes it to every drive's 0x1006, µs (whole physics steps: the drives
+    /// refuse others).
+    Od(u32),
+    /// 0x1006 stays 0; the runner's fallback period, µs (any).
+    Fallback(u32),
+}
+
+/// Bring-up (0x1006 as `period` says), leg 2 in CSV at 700 rad/s, then `cycles` SYNCs.
+async fn script(host: &mut Host, period: Period, cycles: usize) {
     host.boot_ups().await;
-    for id in 1..=6 {
-        host.sdo_write(id, 0x1006, 0, &period_us.to_le_bytes())
-            .await;
+    if let Period::Od(period_us) = period {
+        for id in 1..=6 {
+            host.sdo_write(id, 0x1006, 0, &period_us.to_le_bytes())
+                .await;
+        }
     }
     host.master.nmt(NmtCommand::Start, Target::All);
     host.flush().await;
@@ -159,7 +171,7 @@ async fn script(host: &mut Host, period_us: u32, cycles: usize) {
 /// [`script`] against the runner on its own thread (default options).
 fn scripted_run(period_us: u32, cycles: usize) -> (Vec<(u16, Vec<u8>)>, SimReport) {
     let Setup { mut host, sim } = setup(|_| {});
-    rt().block_on(script(&mut host, period_us, cycles));
+    rt().block_on(script(&mut host, Period::Od(period_us), cycles));
     let report = sim.stop().unwrap();
     (host.log, report)
 }
@@ -172,7 +184,7 @@ type BusLog = Vec<(u16, Vec<u8>, u64)>;
 /// returns what a monitor on the bus saw.
 fn scripted_run_deferred(
     worker: bool,
-    period_us: u32,
+    period: Period,
     cycles: usize,
 ) -> (Vec<(u16, Vec<u8>)>, BusLog, SimReport) {
     use std::sync::Arc;
@@ -196,6 +208,9 @@ fn scripted_run_deferred(
             let mut opts = RunOptions::new(Mode::LockStep);
             opts.clock = Some(clock);
             opts.events_at_next_sync = true;
+            if let Period::Fallback(us) = period {
+                opts.fallback_period = Some(std::time::Duration::from_micros(u64::from(us)));
+            }
             let stop = async {
                 let _ = stop_rx.await;
             };
@@ -217,7 +232,7 @@ fn scripted_run_deferred(
                 sim_time: rig.time(),
             }
         });
-        script(&mut host, period_us, cycles).await;
+        script(&mut host, period, cycles).await;
         stop_tx.send(()).unwrap();
         sim.await.unwrap()
     });
@@ -261,8 +276,10 @@ fn lock_step_runs_give_identical_frame_logs() {
 #[test]
 fn events_at_the_next_sync_keep_what_the_host_reads_and_fix_the_bus_order() {
     let (host_default, report_default) = scripted_run(1000, 300);
-    let (host_inline, bus_inline, report_inline) = scripted_run_deferred(false, 1000, 300);
-    let (host_worker, bus_worker, report_worker) = scripted_run_deferred(true, 1000, 300);
+    let (host_inline, bus_inline, report_inline) =
+        scripted_run_deferred(false, Period::Od(1000), 300);
+    let (host_worker, bus_worker, report_worker) =
+        scripted_run_deferred(true, Period::Od(1000), 300);
     // The host reads the same frames in the same order: it stops reading once a cycle's
     // TPDOs are in, so the physics' frames waited for the next cycle anyway.
     assert_eq!(host_inline, host_default);
@@ -326,9 +343,11 @@ fn events_at_the_next_sync_keep_what_the_host_reads_and_fix_the_bus_order() {
 fn a_period_off_the_physics_step_stamps_frames_where_the_rig_is() {
     // 1.05 ms is ten and a half 100 µs steps: each SYNC's physics ends on a step, short
     // of the period, and the frames sent meanwhile carry that time, never a later one.
+    // The drives refuse such a 0x1006 (and tether-sim such a --period-ms), but the
+    // library's fallback period can still be one.
     let step_us = (support::settings().physics_step_s * 1e6).round() as u64;
-    let (_, bus_inline, report_inline) = scripted_run_deferred(false, 1050, 100);
-    let (_, bus_worker, report_worker) = scripted_run_deferred(true, 1050, 100);
+    let (_, bus_inline, report_inline) = scripted_run_deferred(false, Period::Fallback(1050), 100);
+    let (_, bus_worker, report_worker) = scripted_run_deferred(true, Period::Fallback(1050), 100);
     assert_eq!(bus_worker, bus_inline);
     assert_eq!(report_worker, report_inline);
     assert!(bus_inline.windows(2).all(|w| w[0].2 <= w[1].2), "monotonic");

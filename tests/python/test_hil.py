@@ -51,6 +51,13 @@ TOLERANCE_PP = 1e-6
 # per-cycle estimate (event-driven status TPDOs and heartbeats at their average rates), the
 # recording also holds bring-up and enabling. Measured here: within 1 %.
 BUSLOAD_TOLERANCE = 0.03
+# candump's socket queue holds what arrives while candump waits for a CPU: in the TCG VM
+# the host, tether-sim, two candumps and canbusload share one vCPU, and the default queue
+# (~200 kB, a few hundred frames) overflowed in CI and lost frames. As root (the VM)
+# candump's SO_RCVBUFFORCE passes net.core.rmem_max; elsewhere the kernel clamps to it and
+# candump says so on stderr. The drop count (candump -d) is checked, so a clamp that still
+# loses frames fails and says why.
+CANDUMP_RCVBUF_BYTES = 32 << 20
 # Real time: deadline misses allowed, as a fraction of cycles (a shared CI core).
 MISS_BUDGET = 0.005
 TRACKING_TARGET_PERCENT = 5.0
@@ -68,9 +75,13 @@ def wait_ready(log, sim, n):
         time.sleep(0.1)
 
 
-def start(cmd, path):
+def start(cmd, path, err_path=None):
+    """cmd with its stdout in path; stderr there too unless err_path is given."""
     with open(path, "w") as f:
-        return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT)
+        if err_path is None:
+            return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT)
+        with open(err_path, "w") as e:
+            return subprocess.Popen(cmd, stdout=f, stderr=e)
 
 
 def stop(p, sig=signal.SIGINT):
@@ -82,16 +93,50 @@ def stop(p, sig=signal.SIGINT):
         p.wait()
 
 
+def wait_until_quiet(paths, quiet_s=1.0, limit_s=300):
+    """Wait until none of the files has grown for quiet_s: the recorders have written what
+    their sockets queued (SIGINT ends candump's loop with whatever is still queued unread)."""
+    deadline = time.monotonic() + limit_s
+    sizes = None
+    while time.monotonic() < deadline:
+        now = [p.stat().st_size if p.exists() else 0 for p in paths]
+        if now == sizes:
+            return
+        sizes = now
+        time.sleep(quiet_s)
+    raise AssertionError(f"the recorders were still writing {limit_s} s after the run: {paths}")
+
+
+DROPCOUNT = re.compile(r"DROPCOUNT: dropped (\d+) CAN frames? on '(\S+)' socket")
+
+
+def split_capture(raw, frames_path):
+    """candump -d writes DROPCOUNT lines among the frames: the frames go to frames_path (the
+    candump -L log python-can reads), and the frames candump's socket dropped are counted."""
+    dropped, kept = 0, []
+    for line in raw.read_text().splitlines(keepends=True):
+        m = DROPCOUNT.match(line)
+        if m:
+            dropped += int(m.group(1))
+        else:
+            kept.append(line)
+    frames_path.write_text("".join(kept))
+    return dropped
+
+
 def recorded_run(tmp, config, buses, sim_mode):
-    """tether-sim (sim_mode, unless real drives) + candump + canbusload + tether run."""
+    """tether-sim (sim_mode, unless real drives) + candump + canbusload + tether run.
+    Returns the run's output folder and how many frames each bus's candump dropped."""
     procs = {}
     if sim_mode:
         sim_log = tmp / "sim.txt"
         procs["sim"] = start([bins() / "tether-sim", "--leader-bus", buses[0],
                               "--follower-bus", buses[1], "--mode", sim_mode], sim_log)
         wait_ready(sim_log, procs["sim"], 2)
+    raw = [tmp / f"candump-{i}.raw" for i in range(len(buses))]
     for i, b in enumerate(buses):
-        procs[f"candump{i}"] = start(["candump", "-L", b], tmp / f"capture-{i}.log")
+        procs[f"candump{i}"] = start(["candump", "-L", "-d", "-r", str(CANDUMP_RCVBUF_BYTES), b],
+                                     raw[i], tmp / f"candump-{i}.err")
     procs["canbusload"] = start(["canbusload"] + [f"{b}@{BITRATE}" for b in buses],
                                 tmp / "canbusload.txt")
     time.sleep(0.5)  # the recorders are listening before the first frame
@@ -100,13 +145,15 @@ def recorded_run(tmp, config, buses, sim_mode):
         run = subprocess.run([bins() / "tether", "run", "--config", config, "--out", out, "--quiet"],
                              capture_output=True, text=True, timeout=1800)
     finally:
+        wait_until_quiet(raw)
         time.sleep(1.5)  # canbusload reports once a second: let it print the last interval
         for name, p in procs.items():
             stop(p, signal.SIGTERM if name == "sim" else signal.SIGINT)
     assert run.returncode == 0, run.stderr
     if sim_mode:
         assert procs["sim"].returncode == 0, (tmp / "sim.txt").read_text()
-    return out
+    dropped = [split_capture(r, tmp / f"capture-{i}.log") for i, r in enumerate(raw)]
+    return out, dropped
 
 
 def config_for(buses, template):
@@ -144,12 +191,12 @@ def lockstep(tmp_path_factory):
     if os.environ.get("TETHER_VCAN") != "1":
         pytest.skip("the lock-step HIL run uses tether-sim on vcan0/vcan1")
     tmp = tmp_path_factory.mktemp("hil-lockstep")
-    out = recorded_run(tmp, ROOT / "config/vcan.toml", ["vcan0", "vcan1"], "lock-step")
-    return tmp, out
+    out, dropped = recorded_run(tmp, ROOT / "config/vcan.toml", ["vcan0", "vcan1"], "lock-step")
+    return tmp, out, dropped
 
 
 def test_lockstep_run_matches_the_in_process_demo(lockstep):
-    _, out = lockstep
+    _, out, _ = lockstep
     expected = json.loads(Path(os.environ["TETHER_INPROCESS_METRICS"]).read_text())["experiment"]
     got = json.loads((out / "metrics.json").read_text())
     assert len(got["runs"]) == len(expected["runs"]) == 2
@@ -163,9 +210,13 @@ def test_lockstep_run_matches_the_in_process_demo(lockstep):
 
 @pytest.mark.parametrize("i,rig", [(0, "leader"), (1, "follower")])
 def test_the_recorded_bus_decodes_to_the_telemetry(lockstep, i, rig):
-    tmp, out = lockstep
+    tmp, out, dropped = lockstep
     db = dbc_check.load(ROOT / f"docs/dbc/{rig}.dbc")
     capture = tmp / f"capture-{i}.log"
+    # A frame candump's socket dropped is missing from the recording, not from the bus.
+    assert dropped[i] == 0, (f"candump dropped {dropped[i]} frames of the {rig}'s bus (its "
+                             f"socket queue overflowed; {tmp}/candump-{i}.err): the "
+                             "recording cannot be compared cycle by cycle")
     # Every frame candump saw is one the DBC knows, with the DBC's length.
     n = 0
     for msg in can.LogReader(capture):
@@ -179,7 +230,7 @@ def test_the_recorded_bus_decodes_to_the_telemetry(lockstep, i, rig):
 
 
 def test_canbusload_agrees_with_our_bus_load(lockstep):
-    tmp, out = lockstep
+    tmp, out, _ = lockstep
     buses = ["vcan0", "vcan1"]
     bits, intervals = canbusload_bits(tmp / "canbusload.txt", buses)
     assert intervals >= 2, (tmp / "canbusload.txt").read_text()[-2000:]
@@ -216,7 +267,7 @@ def test_realtime_run_tracks_within_target_and_budget(tmp_path):
     config.write_text(config_for(buses, "config/hil-realtime.toml")
                       .replace('"../', f'"{ROOT}/'))
     sim = "real-time" if (not HIL_BUSES or os.environ.get("TETHER_HIL_SIM") == "1") else None
-    out = recorded_run(tmp_path, config, buses, sim)
+    out, _ = recorded_run(tmp_path, config, buses, sim)
     got = json.loads((out / "metrics.json").read_text())
     timing = dict(json.loads((out / "timing.json").read_text()))
     for rig in ("leader", "follower"):

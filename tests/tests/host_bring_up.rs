@@ -253,3 +253,35 @@ async fn a_silent_node_is_named_at_boot_up_and_at_its_first_sdo() {
         "waited the 200 ms SDO timeout once per attempt ({attempts}): {waited:?}"
     );
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_cycle_period_the_drives_cannot_step_is_refused_naming_node_and_object() {
+    // The drives run their loops in 100 µs steps (0x2004:1): 2050 µs falls between two.
+    let mut s = setup(&[]);
+    s.config.cycle_period_us = 2050;
+    let e = match bring_up(s.host, s.config, Arc::new(TokioClock::new())).await {
+        Err(e) => e,
+        Ok(_) => panic!("a cycle period between two loop steps was accepted"),
+    };
+    let msg = e.to_string();
+    eprintln!("{msg}");
+    assert!(
+        matches!(
+            e,
+            BringUpError::Sdo {
+                node: 1,
+                step: Step::Communication,
+                failure: tether_canopen::sdo::SdoFailure::ServerAbort(0x0609_0030),
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(msg.contains("0x1006:0"), "{msg}");
+    let stored = s.sim.rig().drives()[0]
+        .node()
+        .od()
+        .read_u32(0x1006, 0)
+        .unwrap();
+    assert_eq!(stored, 0, "the refused period was not stored");
+}

@@ -102,6 +102,24 @@ fn positive_ms(name: &str, ms: f64) -> anyhow::Result<Duration> {
     Ok(Duration::from_nanos((ms * 1e6).round() as u64))
 }
 
+/// The drives refuse a cycle period 0x1006 between two physics steps (their loops run in
+/// those steps); the fallback period is held to the same rule.
+fn whole_physics_steps(period: Duration, config: &SimRigConfig) -> anyhow::Result<()> {
+    let step_s = config.file.physics_step_s;
+    let steps = period.as_secs_f64() / step_s;
+    if steps.round() >= 1.0 && (steps - steps.round()).abs() <= 1e-6 * steps {
+        return Ok(());
+    }
+    bail!(
+        "--period-ms {} must be a whole number of the {} rig's physics steps ({} ms, \
+         physics_step_s in {}), found {steps:.3} steps",
+        period.as_secs_f64() * 1e3,
+        config.kind().name(),
+        step_s * 1e3,
+        config.origin.display()
+    )
+}
+
 /// `[RIG:]ID[@T]`.
 fn parse_fault(s: &str) -> anyhow::Result<(Option<RigKind>, TimedNode)> {
     let (rig, rest) = match s.split_once(':') {
@@ -293,6 +311,11 @@ async fn run(cli: Cli) -> Result<(), (u8, anyhow::Error)> {
         .map(|ms| positive_ms("period-ms", ms))
         .transpose()
         .map_err(bad)?;
+    if let Some(period) = fallback {
+        for p in &planned {
+            whole_physics_steps(period, &p.config).map_err(bad)?;
+        }
+    }
     let slice = positive_ms("slice-ms", cli.slice_ms).map_err(bad)?;
     let max_lag = positive_ms("max-lag-ms", cli.max_lag_ms).map_err(bad)?;
 

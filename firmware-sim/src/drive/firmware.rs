@@ -209,7 +209,7 @@ impl<B: Board> DriveFirmware<B> {
     pub fn new(node: NodeId, params: DriveParams, board: B) -> Result<Self, FirmwareError> {
         let mut od =
             DriveDictionary::new(&DRIVE_OBJECTS, node).map_err(|_| FirmwareError::Dictionary)?;
-        od.set_validator(Some(tether_canopen::cia402::validate_write));
+        od.set_validator(Some(super::objects::validate_write));
         let at = Slots::find(&od)?;
         let mut fw = DriveFirmware {
             node: SlaveNode::new(od),

@@ -19,6 +19,7 @@ use tether_canopen::pdo::{
     rpdo_objects, tpdo_objects, MapEntry, COB_INVALID, RPDO_OBJECTS, TPDO_OBJECTS,
 };
 use tether_canopen::slave::{comm_objects, Identity, COMM_OBJECTS};
+use tether_canopen::AbortCode;
 
 /// CiA 402 device type: servo drive (0x0192 profile, type 0x0002).
 pub const DEVICE_TYPE: u32 = 0x0002_0192;
@@ -343,3 +344,78 @@ pub static DRIVE_OBJECTS: [ObjectDesc; ENTRIES] = od::sorted(od::concat(COMM_PDO
 
 /// The drive's object dictionary type (no string or domain storage).
 pub type DriveDictionary = od::ObjectDictionary<ENTRIES, 0>;
+
+/// The drive's check on bus writes: CiA 402's (0x6060 names a mode 0x6502 lists), and a
+/// communication cycle period 0x1006 that is 0 or a whole number of current-loop periods
+/// 0x2004:1. The firmware runs its loops, and the simulator its physics, in current-loop
+/// steps: a period between two of them would run each SYNC cycle short of the host's clock
+/// (real drives refuse cycle times their loops cannot divide the same way), so it is
+/// refused with [`AbortCode::InvalidValue`] at bring-up instead.
+pub fn validate_write(
+    od: &DriveDictionary,
+    desc: &ObjectDesc,
+    value: od::WriteValue<'_>,
+) -> Result<(), AbortCode> {
+    tether_canopen::cia402::validate_write(od, desc, value)?;
+    if (desc.index, desc.sub) != (0x1006, 0) {
+        return Ok(());
+    }
+    let od::WriteValue::Scalar(Value::U32(period_us)) = value else {
+        return Err(AbortCode::LengthMismatch);
+    };
+    let loop_us = od.read_u32(0x2004, 1).unwrap_or(0);
+    match period_us {
+        0 => Ok(()),
+        _ if loop_us > 0 && period_us % loop_us == 0 => Ok(()),
+        _ => Err(AbortCode::InvalidValue),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tether_canopen::NodeId;
+
+    fn dictionary() -> DriveDictionary {
+        let mut od = DriveDictionary::new(&DRIVE_OBJECTS, NodeId::new(1).unwrap()).unwrap();
+        od.set_validator(Some(validate_write));
+        od
+    }
+
+    #[test]
+    fn a_cycle_period_must_be_whole_current_loop_periods() {
+        let mut od = dictionary();
+        assert_eq!(
+            od.read_u32(0x2004, 1),
+            Ok(100),
+            "the table's current-loop period"
+        );
+        for ok_us in [0u32, 100, 1000, 2000, 2500] {
+            assert_eq!(
+                od.sdo_write(0x1006, 0, &ok_us.to_le_bytes()),
+                Ok(()),
+                "{ok_us}"
+            );
+            assert_eq!(od.read_u32(0x1006, 0), Ok(ok_us));
+        }
+        for bad_us in [1u32, 50, 1050, 2001] {
+            assert_eq!(
+                od.sdo_write(0x1006, 0, &bad_us.to_le_bytes()),
+                Err(AbortCode::InvalidValue),
+                "{bad_us}"
+            );
+            assert_eq!(
+                od.read_u32(0x1006, 0),
+                Ok(2500),
+                "a refused write stores nothing"
+            );
+        }
+    }
+
+    #[test]
+    fn the_cia_402_mode_check_still_applies() {
+        let mut od = dictionary();
+        assert_eq!(od.sdo_write(0x6060, 0, &[8]), Ok(()), "CSP");
+        assert_eq!(od.sdo_write(0x6060, 0, &[1]), Err(AbortCode::InvalidValue));
+    }
+}
