@@ -45,7 +45,7 @@ fn load_rigs(cfg: &RunConfig) -> anyhow::Result<Rigs> {
         ("follower.sim", &cfg.follower, &follower_sim),
     ] {
         if section.transport == Transport::InProcess {
-            check_whole_physics_steps(cfg, key, sim.file.physics_step_s)?;
+            check_whole_physics_steps(cfg, key, sim)?;
         }
     }
     let leader = match &leader_sim.plant {
@@ -77,16 +77,15 @@ fn load_rigs(cfg: &RunConfig) -> anyhow::Result<Rigs> {
 /// The simulated drives step their loops and physics in `physics_step_s` and refuse a
 /// cycle period 0x1006 between two steps at bring-up; in-process the same mismatch is found
 /// here first, with the file and the keys to change.
-fn check_whole_physics_steps(cfg: &RunConfig, key: &str, step_s: f64) -> anyhow::Result<()> {
-    let steps = cfg.period_s() / step_s;
-    if (steps - steps.round()).abs() <= 1e-6 * steps.max(1.0) && steps.round() >= 1.0 {
+fn check_whole_physics_steps(cfg: &RunConfig, key: &str, sim: &SimRigConfig) -> anyhow::Result<()> {
+    let Err(steps) = sim.file.whole_steps_in(cfg.period_s()) else {
         return Ok(());
-    }
+    };
     Err(anyhow!(
         "{}: key `run.period_us`: a whole number of `{key}`'s physics steps ({} µs), found {} µs \
          ({steps:.3} steps): the drives run their loops in those steps",
         cfg.origin.display(),
-        step_s * 1e6,
+        sim.file.physics_step_s * 1e6,
         cfg.run.period_us,
     ))
 }

@@ -105,17 +105,16 @@ fn positive_ms(name: &str, ms: f64) -> anyhow::Result<Duration> {
 /// The drives refuse a cycle period 0x1006 between two physics steps (their loops run in
 /// those steps); the fallback period is held to the same rule.
 fn whole_physics_steps(period: Duration, config: &SimRigConfig) -> anyhow::Result<()> {
-    let step_s = config.file.physics_step_s;
-    let steps = period.as_secs_f64() / step_s;
-    if steps.round() >= 1.0 && (steps - steps.round()).abs() <= 1e-6 * steps {
-        return Ok(());
-    }
+    let steps = match config.file.whole_steps_in(period.as_secs_f64()) {
+        Ok(_) => return Ok(()),
+        Err(steps) => steps,
+    };
     bail!(
         "--period-ms {} must be a whole number of the {} rig's physics steps ({} ms, \
          physics_step_s in {}), found {steps:.3} steps",
         period.as_secs_f64() * 1e3,
         config.kind().name(),
-        step_s * 1e3,
+        config.file.physics_step_s * 1e3,
         config.origin.display()
     )
 }

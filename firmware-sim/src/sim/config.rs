@@ -218,6 +218,20 @@ pub struct SimRigFile {
 }
 
 impl SimRigFile {
+    /// How many physics steps a cycle period of `period_s` holds: `Ok(n)` when it is a whole
+    /// number n ≥ 1, else `Err` with the fraction. The drives run their loops in these steps
+    /// and refuse a 0x1006 between two of them; a lock-step rig would run such a period
+    /// short.
+    pub fn whole_steps_in(&self, period_s: f64) -> Result<u64, f64> {
+        let steps = period_s / self.physics_step_s;
+        let n = steps.round();
+        if n >= 1.0 && (steps - n).abs() <= 1e-6 * steps {
+            Ok(n as u64)
+        } else {
+            Err(steps)
+        }
+    }
+
     /// The six drives' parameters (validated: exactly one of `drive` / six `drives`).
     pub fn axis_params(&self) -> Option<[DriveParams; 6]> {
         match (&self.drive, &self.drives) {
@@ -567,6 +581,20 @@ fn parse_plant(kind: RigKind, text: &str, origin: &Path) -> Result<PlantDesc, Co
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cycle_period_holds_whole_physics_steps_or_says_how_many() {
+        let file = SimRigConfig::builtin(RigKind::Leader).unwrap().file;
+        assert_eq!(file.physics_step_s, 100e-6);
+        assert_eq!(file.whole_steps_in(2e-3), Ok(20));
+        assert_eq!(file.whole_steps_in(100e-6), Ok(1));
+        // 1e-3 / 100e-6 is 9.999999999999998 in floating point: still ten steps.
+        assert_eq!(file.whole_steps_in(1e-3), Ok(10));
+        for (period_s, steps) in [(2.05e-3, 20.5), (50e-6, 0.5), (0.0, 0.0)] {
+            let got = file.whole_steps_in(period_s).unwrap_err();
+            assert!((got - steps).abs() < 1e-9, "{period_s}: {got}");
+        }
+    }
 
     #[test]
     fn the_built_in_descriptions_load_and_build() {
