@@ -185,3 +185,35 @@ fn stale_response_for_another_object_is_ignored() {
         Some(SdoClientEvent::ReadDone { data, .. }) if data.as_u32() == Some(0x0002_0192)
     ));
 }
+
+#[test]
+fn a_late_answer_of_the_other_kind_for_another_object_is_ignored() {
+    // A read of 0x1001 timed out; its answer comes while a write of 0x1017 waits, and the
+    // answer to a timed-out write of 0x1017 while a read of 0x1000 waits.
+    let mut c = SdoClient::new(node(SERVER));
+    c.write(
+        Instant::ZERO,
+        ObjectAddr::new(0x1017, 0),
+        &100u16.to_le_bytes(),
+    )
+    .unwrap();
+    let late_read = CanMsg::new(0x585, &[0x4F, 0x01, 0x10, 0, 0, 0, 0, 0]).unwrap();
+    assert!(c.handle(Instant::ZERO, &late_read));
+    assert!(c.poll_event().is_none(), "still waiting for 0x1017");
+    let right = CanMsg::new(0x585, &[0x60, 0x17, 0x10, 0, 0, 0, 0, 0]).unwrap();
+    assert!(c.handle(Instant::ZERO, &right));
+    assert!(matches!(
+        c.poll_event(),
+        Some(SdoClientEvent::WriteDone { addr }) if addr == ObjectAddr::new(0x1017, 0)
+    ));
+    c.read(Instant::ZERO, ObjectAddr::new(0x1000, 0)).unwrap();
+    let late_write = CanMsg::new(0x585, &[0x60, 0x17, 0x10, 0, 0, 0, 0, 0]).unwrap();
+    assert!(c.handle(Instant::ZERO, &late_write));
+    assert!(c.poll_event().is_none(), "still waiting for 0x1000");
+    let right = CanMsg::new(0x585, &[0x43, 0x00, 0x10, 0, 0x92, 1, 2, 0]).unwrap();
+    assert!(c.handle(Instant::ZERO, &right));
+    assert!(matches!(
+        c.poll_event(),
+        Some(SdoClientEvent::ReadDone { data, .. }) if data.as_u32() == Some(0x0002_0192)
+    ));
+}

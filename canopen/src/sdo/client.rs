@@ -250,14 +250,18 @@ impl SdoClient {
             }
             return true;
         }
+        // An initiate answer of either kind for another object is a late answer to an
+        // earlier transfer that timed out (a read answered after the client gave up, then a
+        // write started): not this transfer's, and no reason to fail it.
+        let initiate_answer = matches!(scs, SCS_INITIATE_UPLOAD | SCS_INITIATE_DOWNLOAD);
+        if self.in_initiate() && initiate_answer && addr_in != addr {
+            return true;
+        }
         match self.state {
             State::Idle => return false,
             State::InitUpload { addr } => {
                 if scs != SCS_INITIATE_UPLOAD {
                     return self.protocol_error();
-                }
-                if addr_in != addr {
-                    return true; // stale response to an earlier request
                 }
                 self.on_initiate_upload(now, addr, &d);
             }
@@ -315,9 +319,6 @@ impl SdoClient {
             } => {
                 if scs != SCS_INITIATE_DOWNLOAD {
                     return self.protocol_error();
-                }
-                if addr_in != addr {
-                    return true;
                 }
                 if expedited {
                     self.finish(SdoClientEvent::WriteDone { addr });
