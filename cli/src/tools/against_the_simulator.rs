@@ -29,7 +29,9 @@ fn leader() -> (SimHandle<LeaderPlant>, Probe<VirtualEndpoint>) {
     };
     let sim = inprocess::spawn(rig, sim_end, RunOptions::new(Mode::RealTime)).unwrap();
     let clock: SharedClock = Arc::new(MonotonicClock);
-    (sim, Probe::new(host_end, clock, Duration::from_millis(50)))
+    // Wall-clock SDO timeout against a real-time simulator: 50 ms failed on a loaded CI
+    // machine (hundreds of exchanges per test); absent nodes cost it per batch in the scan.
+    (sim, Probe::new(host_end, clock, Duration::from_millis(500)))
 }
 
 fn node(id: u8) -> NodeId {
@@ -71,12 +73,16 @@ async fn jog_moves_one_axis_by_speed_times_time_and_disables_it() {
         state_timeout: Duration::from_secs(2),
     };
     let before_other = drive::status(&mut p, node(2)).await.unwrap();
-    let r = drive::jog(&mut p, node(1), jog, &stop, |_, _, _| {})
+    let mut ran = Duration::ZERO;
+    let r = drive::jog(&mut p, node(1), jog, &stop, |t, _, _| ran = t)
         .await
         .unwrap();
     let moved = f64::from(r.end_counts - r.start_counts);
-    // 8192 counts/s for 0.6 s = 4915 counts, plus the speed loop's rise and the stop ramp.
-    let expected = 8192.0 * 0.6;
+    // 8192 counts/s for as long as the jog ran (0.6 s, and one 10 ms listen past its last
+    // report; longer when a loaded machine slows the SDO exchanges), plus the speed loop's
+    // rise and the stop ramp.
+    assert!(ran >= Duration::from_millis(500), "ran {ran:?}");
+    let expected = 8192.0 * (ran.as_secs_f64() + 0.01);
     assert!(
         (moved - expected).abs() < 0.25 * expected,
         "moved {moved} counts, expected about {expected}"

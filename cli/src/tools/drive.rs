@@ -56,6 +56,18 @@ pub enum DriveError {
         /// The word.
         sw: u16,
     },
+    /// A value of the wrong size (a 32-bit object answered with more than 4 bytes or none).
+    #[error("node {node}, object 0x{index:04X}:{sub}: {len} bytes, expected 1 to 4")]
+    BadLength {
+        /// Node id.
+        node: u8,
+        /// Object index.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+        /// Bytes received.
+        len: usize,
+    },
     /// Interrupted (Ctrl-C, SIGTERM): the drive was stopped.
     #[error("interrupted: node {node} quick-stopped and disabled")]
     Interrupted {
@@ -89,6 +101,23 @@ pub struct DriveStatus {
 
 async fn read_u32<B: CanBus>(p: &mut Probe<B>, n: NodeId, i: u16, s: u8) -> Option<u32> {
     p.read(n, i, s).await.ok().and_then(|d| d.as_u32())
+}
+
+/// A 32-bit actual value the jog needs (0x6064, 0x606C): a failed read is an error, not 0
+/// (a timed-out read taken as 0 counts made a jog report a move of minus its start).
+async fn read_i32<B: CanBus>(
+    p: &mut Probe<B>,
+    n: NodeId,
+    index: u16,
+    sub: u8,
+) -> Result<i32, DriveError> {
+    let d = p.read(n, index, sub).await?;
+    d.as_u32().map(|v| v as i32).ok_or(DriveError::BadLength {
+        node: n.raw(),
+        index,
+        sub,
+        len: d.as_slice().len(),
+    })
 }
 
 async fn state_of<B: CanBus>(p: &mut Probe<B>, n: NodeId) -> Result<(u16, State402), DriveError> {
@@ -273,8 +302,7 @@ async fn jog_enabled<B: CanBus>(
     stop: &AtomicBool,
     progress: &mut impl FnMut(Duration, i32, i32),
 ) -> Result<JogReport, DriveError> {
-    let pos = |d: Option<u32>| d.map_or(0, |v| v as i32);
-    let start_counts = pos(read_u32(p, n, 0x6064, 0).await);
+    let start_counts = read_i32(p, n, 0x6064, 0).await?;
     p.write(n, 0x60FF, 0, &jog.velocity_counts_s.to_le_bytes())
         .await?;
     let t0 = tokio::time::Instant::now();
@@ -298,23 +326,23 @@ async fn jog_enabled<B: CanBus>(
                 code,
             });
         }
-        let v = pos(read_u32(p, n, 0x606C, 0).await);
+        let v = read_i32(p, n, 0x606C, 0).await?;
         peak = peak.max(v.saturating_abs());
-        progress(t0.elapsed(), pos(read_u32(p, n, 0x6064, 0).await), v);
+        progress(t0.elapsed(), read_i32(p, n, 0x6064, 0).await?, v);
         p.listen(Duration::from_millis(10)).await?;
     }
     p.write(n, 0x60FF, 0, &0i32.to_le_bytes()).await?;
     // Let it come to rest before the bridge goes off.
     let rest = tokio::time::Instant::now();
     while rest.elapsed() < Duration::from_millis(500) {
-        let v = pos(read_u32(p, n, 0x606C, 0).await);
+        let v = read_i32(p, n, 0x606C, 0).await?;
         if v.saturating_abs() <= jog.velocity_counts_s.saturating_abs() / 50 {
             break;
         }
         p.send(tether_canopen::sync::encode(None)).await?;
         p.listen(Duration::from_millis(10)).await?;
     }
-    let end_counts = pos(read_u32(p, n, 0x6064, 0).await);
+    let end_counts = read_i32(p, n, 0x6064, 0).await?;
     Ok(JogReport {
         start_counts,
         end_counts,
