@@ -291,14 +291,18 @@ async fn serve<P: Plant>(
     (report, r)
 }
 
-async fn shutdown_signal() -> anyhow::Result<()> {
+/// SIGINT and SIGTERM, their handlers installed when this returns: before "ready" is
+/// printed, so a caller may signal the moment it reads it and still get a clean stop.
+fn shutdown_signals() -> anyhow::Result<impl std::future::Future<Output = ()>> {
     use tokio::signal::unix::{signal, SignalKind};
+    let mut int = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
     let mut term = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
-    tokio::select! {
-        r = tokio::signal::ctrl_c() => r.context("installing the SIGINT handler")?,
-        _ = term.recv() => {}
-    }
-    Ok(())
+    Ok(async move {
+        tokio::select! {
+            _ = int.recv() => {}
+            _ = term.recv() => {}
+        }
+    })
 }
 
 /// Exit code 1 for runtime failures, 2 for bad input.
@@ -318,6 +322,7 @@ async fn run(cli: Cli) -> Result<(), (u8, anyhow::Error)> {
     let slice = positive_ms("slice-ms", cli.slice_ms).map_err(bad)?;
     let max_lag = positive_ms("max-lag-ms", cli.max_lag_ms).map_err(bad)?;
 
+    let shutdown = shutdown_signals().map_err(|e| (1, e))?;
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut tasks = Vec::new();
     for p in planned {
@@ -359,9 +364,8 @@ async fn run(cli: Cli) -> Result<(), (u8, anyhow::Error)> {
     // Stop everything on a signal, or when one rig ends by itself (a failure).
     let signal_stop = stop_tx.clone();
     let signals = tokio::spawn(async move {
-        let r = shutdown_signal().await;
+        shutdown.await;
         let _ = signal_stop.send(true);
-        r
     });
     let mut worst: Option<(u8, anyhow::Error)> = None;
     for (kind, handle) in tasks {
