@@ -14,12 +14,13 @@ jog is at most 1 s and the distance moved at most speed x time.
 
 import json
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
+
+from procs import stop
 
 pytestmark = pytest.mark.skipif(
     os.environ.get("TETHER_VCAN") != "1",
@@ -48,9 +49,7 @@ def leader(tmp_path_factory):
         assert sim.poll() is None and time.monotonic() < deadline, log.read_text()
         time.sleep(0.1)
     yield
-    sim.send_signal(signal.SIGTERM)
-    sim.wait(timeout=30)
-    assert sim.returncode == 0, log.read_text()
+    assert stop(sim) == 0, log.read_text()
 
 
 def test_scan_finds_every_node_with_identity_and_state(leader):
@@ -58,7 +57,8 @@ def test_scan_finds_every_node_with_identity_and_state(leader):
     # heartbeats flow and the scan learns their NMT state.
     sync = subprocess.Popen(["cangen", "vcan0", "-I", "080", "-L", "0", "-g", "10"])
     try:
-        r = tether("scan", "--bus", "vcan0", "--nodes", "1-12", "--json", "--sdo-timeout-ms", "200")
+        # 1 s: SDO answers queue behind the SYNCs in the emulated VM (200 ms is tight there).
+        r = tether("scan", "--bus", "vcan0", "--nodes", "1-12", "--json", "--sdo-timeout-ms", "1000")
     finally:
         sync.terminate()
         sync.wait(timeout=10)
@@ -79,16 +79,17 @@ def test_jog_refuses_without_allow_motion_then_moves_one_axis_and_stops(leader):
     assert r.returncode == 2 and "--max-rpm" in r.stderr, r
     before = json.loads(tether("drive", "--bus", "vcan0", "2", "status", "--json").stdout)
     r = tether("drive", "--bus", "vcan0", "3", "jog", "--rpm", "120", "--counts-per-rev", str(CPR),
-               "--seconds", "1", "--allow-motion")
+               "--seconds", "3", "--allow-motion")
     assert r.returncode == 0, r.stderr
     moved = int(r.stdout.split("jogged ")[1].split(" counts")[0])
-    # 120 rpm = 8192 counts/s for at most 1 s of simulated time (plus the stop ramp). The
+    # 120 rpm = 8192 counts/s for at most 3 s of simulated time (plus the stop ramp). The
     # VM gets through only a few SYNCs a second, so the distance is small, but the drive
-    # must have reached the commanded speed (the in-process test checks speed x time).
+    # must have reached the commanded speed (the in-process test checks speed x time): the
+    # speed settles within about 3 SYNCs, which 3 s leave room for on a loaded VM.
     # The peak includes the speed loop's overshoot on the step (measured up to 11 %).
     peak = int(r.stdout.split("peak ")[1].split(" counts/s")[0])
     assert 0.9 * 8192 < peak < 1.25 * 8192, r.stdout
-    assert 0 < moved < 1.2 * 8192, r.stdout
+    assert 0 < moved < 1.2 * 8192 * 3, r.stdout
     s = json.loads(tether("drive", "--bus", "vcan0", "3", "status", "--json").stdout)
     assert s["state"] == "Switch on disabled"
     after = json.loads(tether("drive", "--bus", "vcan0", "2", "status", "--json").stdout)

@@ -19,13 +19,14 @@ Runs inside a vcan session (tests/vcan/run.sh sets TETHER_VCAN=1); skipped elsew
 import json
 import os
 import re
-import signal
 import subprocess
 import time
 from pathlib import Path
 
 import can
 import pytest
+
+from procs import stop
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(
@@ -56,8 +57,7 @@ def run_with_sim(tmp, *sim_args):
                               "--out", tmp / "out", "--quiet"],
                              capture_output=True, text=True, timeout=1200)
     finally:
-        sim.send_signal(signal.SIGTERM)
-        sim.wait(timeout=30)
+        stop(sim)
     return run, log.read_text()
 
 
@@ -259,5 +259,4 @@ def test_host_dies_every_consumer_sends_emcy_8130_and_the_drive_leaves_operation
             jog.kill()
         notifier.stop()
         bus.shutdown()
-        sim.send_signal(signal.SIGTERM)
-        sim.wait(timeout=30)
+        stop(sim)

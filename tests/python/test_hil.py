@@ -35,6 +35,7 @@ import can
 import pytest
 
 import dbc_check
+from procs import stop
 
 ROOT = Path(__file__).resolve().parents[2]
 HIL_BUSES = [b for b in os.environ.get("TETHER_HIL_BUSES", "").split(",") if b]
@@ -82,15 +83,6 @@ def start(cmd, path, err_path=None):
             return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT)
         with open(err_path, "w") as e:
             return subprocess.Popen(cmd, stdout=f, stderr=e)
-
-
-def stop(p, sig=signal.SIGINT):
-    p.send_signal(sig)
-    try:
-        p.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait()
 
 
 def wait_until_quiet(paths, quiet_s=1.0, limit_s=300):

@@ -192,15 +192,19 @@ def test_stuffing_and_crc_are_the_can_ones():
 
 
 def test_realtime_paces_the_replay_and_a_terminal_gets_redraws(tmp_path):
+    # 3 s of log time stamps: a paced replay takes at least that; one as fast as it can
+    # takes start-up time only. The 1 s between the bounds absorbs start-up jitter on a
+    # loaded machine (with 0.8 s and 0.1 s of slack this failed 2 runs in 10 at load 8).
     log = tmp_path / "short.log"
-    log.write_text("".join(f"({0.1 * k:.6f}) vcan0 701#05\n" for k in range(9)))
+    log.write_text("".join(f"({0.1 * k:.6f}) vcan0 701#05\n" for k in range(31)))
     t0 = time.monotonic()
     monitor("--dbc", DBC["leader"], "--log", log, "--once")
     fast = time.monotonic() - t0
     t0 = time.monotonic()
     monitor("--dbc", DBC["leader"], "--log", log, "--once", "--realtime")
     paced = time.monotonic() - t0
-    assert paced >= fast + 0.7, (fast, paced)  # 0.8 s of log timestamps
+    assert paced >= 3.0, (fast, paced)
+    assert paced >= fast + 2.0, (fast, paced)
 
     master, slave = pty.openpty()
     env = dict(os.environ, PYTHONPATH=str(PACKAGE))

@@ -8,12 +8,13 @@ Runs inside a vcan session (tests/vcan/run.sh sets TETHER_VCAN=1); skipped elsew
 
 import os
 import re
-import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
+
+from procs import stop
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(
@@ -45,8 +46,7 @@ def test_a_profile_mismatch_is_refused_naming_what_differed(tmp_path):
                             "--out", tmp_path / "out", "--quiet"],
                            capture_output=True, text=True, timeout=300)
     finally:
-        sim.send_signal(signal.SIGTERM)
-        sim.wait(timeout=30)
+        stop(sim)
     print(r.stderr.strip())
     assert r.returncode == 1, r
     msg = r.stderr

@@ -115,7 +115,10 @@ fn lock_step_runs_are_repeatable_across_threads() {
         rt.block_on(async {
             let bus = VirtualBus::new("leader");
             let sim_rig = leader_sim();
-            let config = leader_config(sim_rig.plant());
+            let mut config = leader_config(sim_rig.plant());
+            // Wall-clock wait for a cycle's TPDOs: a simulator thread preempted for longer
+            // than the default 20 ms on a loaded machine would cut a cycle short.
+            config.cycle.lockstep_settle_us = 1_000_000;
             // The host listens before the drives boot, so it sees every frame in every run.
             let host = bus.endpoint("host");
             let sim = spawn_threaded(

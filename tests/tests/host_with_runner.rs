@@ -23,7 +23,10 @@ async fn bring_up_and_csp_through_the_in_process_runner() {
     else {
         panic!("the leader description builds a leader");
     };
-    let config = leader_config(sim_rig.plant());
+    let mut config = leader_config(sim_rig.plant());
+    // Wall clock: wait up to 1 s for a cycle's TPDOs, not the default 20 ms, so a simulator
+    // thread preempted on a loaded machine does not cut a cycle short.
+    config.cycle.lockstep_settle_us = 1_000_000;
     let bus = VirtualBus::new("leader");
     let host = bus.endpoint("host");
     let sim = inprocess::spawn(

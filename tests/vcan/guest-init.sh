@@ -79,6 +79,12 @@ for ifc in vcan0 vcan1; do
 	# mtu 72 = CANFD_MTU: without it the interface takes classic frames only.
 	ip link set dev "$ifc" mtu 72 up || fail "cannot set mtu 72 and bring up $ifc"
 done
+# Socket receive queues: every process here (host, tether-sim, candump, canbusload, the
+# python readers) shares the one emulated vCPU, and a reader that waits for it while frames
+# arrive overflows the default ~200 kB queue (a few hundred frames); candump did in CI.
+# 8 MiB by default for every socket, 32 MiB allowed (candump -r asks for that).
+echo 8388608 >/proc/sys/net/core/rmem_default || fail "cannot set net.core.rmem_default"
+echo 33554432 >/proc/sys/net/core/rmem_max || fail "cannot set net.core.rmem_max"
 stamp vcan-up
 printf '%s' "$STAMPS" >"$HJOB/guest-uptime"
 

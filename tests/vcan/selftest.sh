@@ -33,6 +33,8 @@ if [ "${1:-}" = --inside ]; then
 	check "working directory passes through" test "$(pwd -P)" = "${TETHER_SELFTEST_CWD:-}"
 	if [ "${TETHER_VCAN_MODE:-}" = vm ]; then
 		check "unrelated env is not carried into the VM" test -z "${SELFTEST_NOT_PASSED:-}"
+		check "sockets get an 8 MiB receive queue in the VM" \
+			test "$(cat /proc/sys/net/core/rmem_default)" = 8388608
 	fi
 
 	for ifc in vcan0 vcan1; do
