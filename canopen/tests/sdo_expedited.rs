@@ -171,13 +171,14 @@ fn busy_client_refuses_a_second_transfer() {
     );
 }
 
-#[test]
-fn stale_response_for_another_object_is_ignored() {
-    let mut c = SdoClient::new(node(SERVER));
-    c.read(Instant::ZERO, ObjectAddr::new(0x1000, 0)).unwrap();
-    let stale = CanMsg::new(0x585, &[0x4F, 0x01, 0x10, 0, 9, 0, 0, 0]).unwrap();
-    assert!(c.handle(Instant::ZERO, &stale));
-    assert!(c.poll_event().is_none(), "still waiting for 0x1000");
+/// Feed `late` (an answer to an earlier transfer) while `c` waits: it is taken and ignored.
+fn ignores_late(c: &mut SdoClient, late: &[u8; 8], waiting: &str) {
+    assert!(c.handle(Instant::ZERO, &CanMsg::new(0x585, late).unwrap()));
+    assert!(c.poll_event().is_none(), "still waiting for {waiting}");
+}
+
+/// Answer the pending read of 0x1000 with the device type; the read completes.
+fn answer_device_type(c: &mut SdoClient) {
     let right = CanMsg::new(0x585, &[0x43, 0x00, 0x10, 0, 0x92, 1, 2, 0]).unwrap();
     assert!(c.handle(Instant::ZERO, &right));
     assert!(matches!(
@@ -187,33 +188,29 @@ fn stale_response_for_another_object_is_ignored() {
 }
 
 #[test]
+fn stale_response_for_another_object_is_ignored() {
+    let mut c = SdoClient::new(node(SERVER));
+    c.read(Instant::ZERO, ObjectAddr::new(0x1000, 0)).unwrap();
+    ignores_late(&mut c, &[0x4F, 0x01, 0x10, 0, 9, 0, 0, 0], "0x1000");
+    answer_device_type(&mut c);
+}
+
+#[test]
 fn a_late_answer_of_the_other_kind_for_another_object_is_ignored() {
     // A read of 0x1001 timed out; its answer comes while a write of 0x1017 waits, and the
     // answer to a timed-out write of 0x1017 while a read of 0x1000 waits.
     let mut c = SdoClient::new(node(SERVER));
-    c.write(
-        Instant::ZERO,
-        ObjectAddr::new(0x1017, 0),
-        &100u16.to_le_bytes(),
-    )
-    .unwrap();
-    let late_read = CanMsg::new(0x585, &[0x4F, 0x01, 0x10, 0, 0, 0, 0, 0]).unwrap();
-    assert!(c.handle(Instant::ZERO, &late_read));
-    assert!(c.poll_event().is_none(), "still waiting for 0x1017");
+    let heartbeat = ObjectAddr::new(0x1017, 0);
+    c.write(Instant::ZERO, heartbeat, &100u16.to_le_bytes())
+        .unwrap();
+    ignores_late(&mut c, &[0x4F, 0x01, 0x10, 0, 0, 0, 0, 0], "0x1017");
     let right = CanMsg::new(0x585, &[0x60, 0x17, 0x10, 0, 0, 0, 0, 0]).unwrap();
     assert!(c.handle(Instant::ZERO, &right));
     assert!(matches!(
         c.poll_event(),
-        Some(SdoClientEvent::WriteDone { addr }) if addr == ObjectAddr::new(0x1017, 0)
+        Some(SdoClientEvent::WriteDone { addr }) if addr == heartbeat
     ));
     c.read(Instant::ZERO, ObjectAddr::new(0x1000, 0)).unwrap();
-    let late_write = CanMsg::new(0x585, &[0x60, 0x17, 0x10, 0, 0, 0, 0, 0]).unwrap();
-    assert!(c.handle(Instant::ZERO, &late_write));
-    assert!(c.poll_event().is_none(), "still waiting for 0x1000");
-    let right = CanMsg::new(0x585, &[0x43, 0x00, 0x10, 0, 0x92, 1, 2, 0]).unwrap();
-    assert!(c.handle(Instant::ZERO, &right));
-    assert!(matches!(
-        c.poll_event(),
-        Some(SdoClientEvent::ReadDone { data, .. }) if data.as_u32() == Some(0x0002_0192)
-    ));
+    ignores_late(&mut c, &[0x60, 0x17, 0x10, 0, 0, 0, 0, 0], "0x1000");
+    answer_device_type(&mut c);
 }
