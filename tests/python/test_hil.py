@@ -85,6 +85,24 @@ def start(cmd, path, err_path=None):
             return subprocess.Popen(cmd, stdout=f, stderr=e)
 
 
+RCVLIST = Path("/proc/net/can/rcvlist_all")
+
+
+def raw_receivers():
+    """CAN_RAW sockets bound now, on any interface (lines of procfs ending in "raw")."""
+    return sum(1 for line in RCVLIST.read_text().splitlines() if line.rstrip().endswith(" raw"))
+
+
+def wait_for_receivers(n, procs, limit_s=30):
+    deadline = time.monotonic() + limit_s
+    while raw_receivers() < n:
+        for name, p in procs.items():
+            assert p.poll() is None, f"{name} exited with {p.returncode} before it listened"
+        assert time.monotonic() < deadline, \
+            f"{raw_receivers()} raw CAN receivers after {limit_s} s, expected {n}"
+        time.sleep(0.05)
+
+
 def wait_until_quiet(paths, quiet_s=1.0, limit_s=300):
     """Wait until none of the files has grown for quiet_s: the recorders have written what
     their sockets queued (SIGINT ends candump's loop with whatever is still queued unread)."""
@@ -126,12 +144,15 @@ def recorded_run(tmp, config, buses, sim_mode):
                               "--follower-bus", buses[1], "--mode", sim_mode], sim_log)
         wait_ready(sim_log, procs["sim"], 2)
     raw = [tmp / f"candump-{i}.raw" for i in range(len(buses))]
+    receivers_before = raw_receivers()
     for i, b in enumerate(buses):
         procs[f"candump{i}"] = start(["candump", "-L", "-d", "-r", str(CANDUMP_RCVBUF_BYTES), b],
                                      raw[i], tmp / f"candump-{i}.err")
     procs["canbusload"] = start(["canbusload"] + [f"{b}@{BITRATE}" for b in buses],
                                 tmp / "canbusload.txt")
-    time.sleep(0.5)  # the recorders are listening before the first frame
+    # The recorders listen before the first frame: a candump per bus and canbusload's
+    # socket(s) show as raw receivers in procfs once bound.
+    wait_for_receivers(receivers_before + len(buses) + 1, procs)
     out = tmp / "out"
     try:
         run = subprocess.run([bins() / "tether", "run", "--config", config, "--out", out, "--quiet"],
