@@ -138,28 +138,35 @@ def recorded_run(tmp, config, buses, sim_mode):
     """tether-sim (sim_mode, unless real drives) + candump + canbusload + tether run.
     Returns the run's output folder and how many frames each bus's candump dropped."""
     procs = {}
-    if sim_mode:
-        sim_log = tmp / "sim.txt"
-        procs["sim"] = start([bins() / "tether-sim", "--leader-bus", buses[0],
-                              "--follower-bus", buses[1], "--mode", sim_mode], sim_log)
-        wait_ready(sim_log, procs["sim"], 2)
     raw = [tmp / f"candump-{i}.raw" for i in range(len(buses))]
-    receivers_before = raw_receivers()
-    for i, b in enumerate(buses):
-        procs[f"candump{i}"] = start(["candump", "-L", "-d", "-r", str(CANDUMP_RCVBUF_BYTES), b],
-                                     raw[i], tmp / f"candump-{i}.err")
-    procs["canbusload"] = start(["canbusload"] + [f"{b}@{BITRATE}" for b in buses],
-                                tmp / "canbusload.txt")
-    # The recorders listen before the first frame: a candump per bus and canbusload's
-    # socket(s) show as raw receivers in procfs once bound.
-    wait_for_receivers(receivers_before + len(buses) + 1, procs)
     out = tmp / "out"
+    # Whatever fails on the way, every process started here is stopped (a stray tether-sim
+    # would answer as duplicate nodes in the next test).
     try:
-        run = subprocess.run([bins() / "tether", "run", "--config", config, "--out", out, "--quiet"],
-                             capture_output=True, text=True, timeout=1800)
-    finally:
-        wait_until_quiet(raw)
+        if sim_mode:
+            sim_log = tmp / "sim.txt"
+            procs["sim"] = start([bins() / "tether-sim", "--leader-bus", buses[0],
+                                  "--follower-bus", buses[1], "--mode", sim_mode], sim_log)
+            wait_ready(sim_log, procs["sim"], 2)
+        receivers_before = raw_receivers()
+        for i, b in enumerate(buses):
+            procs[f"candump{i}"] = start(
+                ["candump", "-L", "-d", "-r", str(CANDUMP_RCVBUF_BYTES), b],
+                raw[i], tmp / f"candump-{i}.err")
+        procs["canbusload"] = start(["canbusload"] + [f"{b}@{BITRATE}" for b in buses],
+                                    tmp / "canbusload.txt")
+        # The recorders listen before the first frame: a candump per bus and canbusload's
+        # socket(s) show as raw receivers in procfs once bound.
+        wait_for_receivers(receivers_before + len(buses) + 1, procs)
+        run = subprocess.run([bins() / "tether", "run", "--config", config, "--out", out,
+                              "--quiet"], capture_output=True, text=True, timeout=1800)
+        if sim_mode == "lock-step":
+            # Lock-step time stands still once the host sends no more SYNCs, so the bus
+            # goes quiet and the recorders can drain. In real time (and on real drives)
+            # heartbeats go on; only the lock-step test compares the recording frame by frame.
+            wait_until_quiet(raw)
         time.sleep(1.5)  # canbusload reports once a second: let it print the last interval
+    finally:
         for name, p in procs.items():
             stop(p, signal.SIGTERM if name == "sim" else signal.SIGINT)
     assert run.returncode == 0, run.stderr
