@@ -225,7 +225,9 @@ impl SimRigFile {
     pub fn whole_steps_in(&self, period_s: f64) -> Result<u64, f64> {
         let steps = period_s / self.physics_step_s;
         let n = steps.round();
-        if n >= 1.0 && (steps - n).abs() <= 1e-6 * steps {
+        // Absolute: the division's rounding error is ~1e-16 · steps, and a tolerance that
+        // grew with the count would accept any period from 5·10⁵ steps up.
+        if n >= 1.0 && (steps - n).abs() <= 1e-6 {
             Ok(n as u64)
         } else {
             Err(steps)
@@ -317,6 +319,15 @@ impl Validate for SimRigFile {
                     "at most 0.001 s (the drives' current loop runs at it), found {}",
                     self.physics_step_s
                 ),
+            ));
+        }
+        // The drives publish it in whole µs (0x2004:1) and hold 0x1006 to multiples of
+        // that: a fractional µs would refuse periods that are whole steps (62.5 µs → 63).
+        let step_us = self.physics_step_s * 1e6;
+        if self.physics_step_s > 0.0 && (step_us - step_us.round()).abs() > 1e-6 {
+            p.push((
+                "physics_step_s".into(),
+                format!("a whole number of µs (the drives' 0x2004:1), found {step_us} µs"),
             ));
         }
         require_positive(p, "supply_v", self.supply_v);
@@ -588,8 +599,13 @@ mod tests {
         assert_eq!(file.physics_step_s, 100e-6);
         assert_eq!(file.whole_steps_in(2e-3), Ok(20));
         assert_eq!(file.whole_steps_in(100e-6), Ok(1));
-        // 1e-3 / 100e-6 is 9.999999999999998 in floating point: still ten steps.
-        assert_eq!(file.whole_steps_in(1e-3), Ok(10));
+        // 3e-4 / 100e-6 is 2.9999999999999996 in floating point: still three steps.
+        assert!(std::hint::black_box(3e-4) / 100e-6 < 3.0, "the edge is real");
+        assert_eq!(file.whole_steps_in(3e-4), Ok(3));
+        // As `tether demo` computes a period from run.period_us.
+        assert_eq!(file.whole_steps_in(2000_f64 * 1e-6), Ok(20));
+        // Far beyond 5·10⁵ steps, 0.5 steps off is still refused.
+        assert!(file.whole_steps_in(50.000_05).is_err());
         for (period_s, steps) in [(2.05e-3, 20.5), (50e-6, 0.5), (0.0, 0.0)] {
             let got = file.whole_steps_in(period_s).unwrap_err();
             assert!((got - steps).abs() < 1e-9, "{period_s}: {got}");
@@ -641,6 +657,14 @@ mod tests {
             "node_ids = [1, 2, 3, 4, 5, 5]",
         ));
         assert!(e.contains("key `node_ids[5]`"), "{e}");
+        // 62.5 µs: the drives could publish it only as 63 µs in 0x2004:1.
+        let e = parse_err(
+            &LEADER_SIM_TOML.replace("physics_step_s = 100e-6", "physics_step_s = 62.5e-6"),
+        );
+        assert!(
+            e.contains("key `physics_step_s`") && e.contains("a whole number of µs"),
+            "{e}"
+        );
         let e = parse_err(
             &LEADER_SIM_TOML.replace("over_current_trip_a = 5.0", "over_current_trip_a = 12.0"),
         );
