@@ -252,3 +252,28 @@ async fn a_mapping_entry_the_drive_refuses_is_a_profile_mismatch_naming_pdo_entr
         .unwrap();
     assert_eq!(count, 0);
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_sync_period_between_two_loop_steps_is_refused_before_any_frame() {
+    // The simulated drive's profile says its loops step at 100 µs; the drive itself would
+    // refuse 0x1006 = 2050 at bring-up, the profile does so before anything is sent.
+    let p = profile("tether-sim.toml");
+    assert_eq!(p.sync.cycle_period_step_us, Some(100));
+    let (mut s, _) = setup(p, &[]);
+    s.config.cycle_period_us = 2050;
+    let before = s.bus.stats().tx_frames;
+    let e = refused(&s).await;
+    let msg = e.to_string();
+    eprintln!("{msg}");
+    assert!(
+        matches!(&e, BringUpError::Profile { step: Step::ProfileCheck, key, node: None, .. }
+            if key == "sync.cycle_period_step_us"),
+        "{e:?}"
+    );
+    assert!(
+        msg.contains("whole number of 100 µs") && msg.contains("cycle_period_us = 2050"),
+        "{msg}"
+    );
+    assert_eq!(s.bus.stats().tx_frames, before, "refused before any frame");
+    untouched(&s);
+}

@@ -301,6 +301,9 @@ pub struct SyncLimits {
     pub cycle_period_min_us: u32,
     /// Longest, µs.
     pub cycle_period_max_us: u32,
+    /// The period must be a whole number of these, µs (the drive's loop step), if given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle_period_step_us: Option<u32>,
     /// Where bring-up writes the period.
     pub cycle_period_object: CyclePeriodObject,
 }
@@ -457,6 +460,12 @@ impl DriveProfile {
                     "1..=cycle_period_max_us ({}), found {}",
                     s.cycle_period_max_us, s.cycle_period_min_us
                 ),
+            ));
+        }
+        if s.cycle_period_step_us == Some(0) {
+            return Err((
+                "sync.cycle_period_step_us",
+                "at least 1 µs, or left out".into(),
             ));
         }
         Ok(())

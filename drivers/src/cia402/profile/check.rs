@@ -54,6 +54,16 @@ impl DriveProfile {
                 format!("cycle_period_us = {period}"),
             ));
         }
+        if let Some(step) = s.cycle_period_step_us.filter(|&st| st > 0) {
+            if !period.is_multiple_of(step) {
+                return Err(mismatch(
+                    None,
+                    "sync.cycle_period_step_us",
+                    format!("a SYNC period that is a whole number of {step} µs"),
+                    format!("cycle_period_us = {period}"),
+                ));
+            }
+        }
         if s.cycle_period_object == CyclePeriodObject::InterpolationTimePeriod
             && (!period.is_multiple_of(1000) || period / 1000 > 255)
         {
