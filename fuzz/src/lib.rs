@@ -19,11 +19,11 @@ pub fn node() -> NodeId {
     NodeId::new(NODE).expect("3 is a node id")
 }
 
-/// The drive firmware's object dictionary (with its CiA 402 mode validator), as the
-/// firmware builds it.
+/// The drive firmware's object dictionary with its validator (CiA 402 modes, 0x1006 in
+/// whole loop steps), as the firmware builds it.
 pub fn drive_od() -> ObjectDictionary<ENTRIES, 0> {
     let mut od = od::ObjectDictionary::new(&DRIVE_OBJECTS, node()).expect("drive OD builds");
-    od.set_validator(Some(tether_canopen::cia402::validate_write));
+    od.set_validator(Some(tether_firmware_sim::drive::objects::validate_write));
     od
 }
 
