@@ -8,8 +8,8 @@ elsewhere. TETHER_BIN_DIR comes from tests/vcan/suite.sh.
 10 ms, and between SYNCs it answers at once. That is how any master drives it (the python
 canopen interop test does the same). Real time does not fit the software-emulated VM:
 measured, one rig with one enabled drive fell 5 s behind the wall clock, so its SDO answers
-came seconds late. The jog sends SYNC every 10 ms or slower, so the simulated time of a 1 s
-jog is at most 1 s and the distance moved at most speed x time.
+came seconds late. The jog sends SYNC every 10 ms or slower, so the simulated time of a 3 s
+jog is at most 3 s and the distance moved at most speed x time.
 """
 
 import json

@@ -81,7 +81,12 @@ async fn jog_moves_one_axis_by_speed_times_time_and_disables_it() {
     // 8192 counts/s for as long as the jog ran (0.6 s, and one 10 ms listen past its last
     // report; longer when a loaded machine slows the SDO exchanges), plus the speed loop's
     // rise and the stop ramp.
-    assert!(ran >= Duration::from_millis(500), "ran {ran:?}");
+    // The loop stops at its duration: its last report comes before 0.6 s plus one pass
+    // of SDO reads (each well under the 500 ms timeout, or the jog fails).
+    assert!(
+        ran >= Duration::from_millis(500) && ran < jog.duration + Duration::from_secs(1),
+        "ran {ran:?}"
+    );
     let expected = 8192.0 * (ran.as_secs_f64() + 0.01);
     assert!(
         (moved - expected).abs() < 0.25 * expected,

@@ -56,8 +56,8 @@ pub enum DriveError {
         /// The word.
         sw: u16,
     },
-    /// A value of the wrong size (a 32-bit object answered with more than 4 bytes or none).
-    #[error("node {node}, object 0x{index:04X}:{sub}: {len} bytes, expected 1 to 4")]
+    /// A value of the wrong size (an INTEGER32 object answered with other than 4 bytes).
+    #[error("node {node}, object 0x{index:04X}:{sub}: {len} bytes, expected 4 (INTEGER32)")]
     BadLength {
         /// Node id.
         node: u8,
@@ -103,8 +103,9 @@ async fn read_u32<B: CanBus>(p: &mut Probe<B>, n: NodeId, i: u16, s: u8) -> Opti
     p.read(n, i, s).await.ok().and_then(|d| d.as_u32())
 }
 
-/// A 32-bit actual value the jog needs (0x6064, 0x606C): a failed read is an error, not 0
-/// (a timed-out read taken as 0 counts made a jog report a move of minus its start).
+/// An INTEGER32 actual value the jog needs (0x6064, 0x606C): a failed read is an error,
+/// not 0 (a timed-out read taken as 0 counts made a jog report a move of minus its start),
+/// and so is an answer of another size (zero-extending 1–3 bytes would lose the sign).
 async fn read_i32<B: CanBus>(
     p: &mut Probe<B>,
     n: NodeId,
@@ -112,12 +113,13 @@ async fn read_i32<B: CanBus>(
     sub: u8,
 ) -> Result<i32, DriveError> {
     let d = p.read(n, index, sub).await?;
-    d.as_u32().map(|v| v as i32).ok_or(DriveError::BadLength {
+    let bytes: [u8; 4] = d.as_slice().try_into().map_err(|_| DriveError::BadLength {
         node: n.raw(),
         index,
         sub,
         len: d.as_slice().len(),
-    })
+    })?;
+    Ok(i32::from_le_bytes(bytes))
 }
 
 async fn state_of<B: CanBus>(p: &mut Probe<B>, n: NodeId) -> Result<(u16, State402), DriveError> {

@@ -63,7 +63,8 @@ struct Cli {
     /// What moves simulated time.
     #[arg(long, default_value = "lock-step", value_name = "lock-step|real-time")]
     mode: Mode,
-    /// Lock-step: SYNC period to use while the drives' 0x1006 is 0, ms.
+    /// Lock-step: SYNC period to use while the drives' 0x1006 is 0, ms (a whole number of
+    /// the rig's physics steps, as the drives require of 0x1006).
     #[arg(long = "period-ms", value_name = "MS")]
     period_ms: Option<f64>,
     /// Node stops answering (and driving) at time T.
@@ -314,7 +315,8 @@ async fn run(cli: Cli) -> Result<(), (u8, anyhow::Error)> {
         .map(|ms| positive_ms("period-ms", ms))
         .transpose()
         .map_err(bad)?;
-    if let Some(period) = fallback {
+    // Only lock-step uses the fallback period; real time takes time from the clock.
+    if let Some(period) = fallback.filter(|_| cli.mode == Mode::LockStep) {
         for p in &planned {
             whole_physics_steps(period, &p.config).map_err(bad)?;
         }
