@@ -22,9 +22,13 @@ use std::task::{Context, Poll, Waker};
 use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
-/// How long either side spins before it sleeps: longer than one SYNC cycle of the demo
-/// (≈ 40 µs of work), far shorter than anything a person would notice.
-pub const SPIN: Duration = Duration::from_micros(300);
+/// How long either side spins before it sleeps: longer than the demo's waits between the
+/// two threads (a cycle is ≈ 27 µs of work on each), short enough that a side whose
+/// partner lost its CPU to another process soon gives its own CPU back. Measured with two
+/// busy processes on two cores: with 300 µs, demos took up to 4.5 s (medians 0.78–2.0 s);
+/// with 100 µs at most 1.2 s (median 0.80 s); quiet, 100 and 300 µs did not differ and
+/// 20 µs was 1.2× slower (parking and waking on most cycles).
+pub const SPIN: Duration = Duration::from_micros(100);
 
 type Task = Box<dyn FnOnce() + Send>;
 
@@ -392,7 +396,7 @@ mod tests {
         let w = PhysicsWorker::start("test-worker").unwrap();
         let (tx, rx) = std::sync::mpsc::channel();
         w.background(move || tx.send(()).unwrap());
-        // No job comes to release it: the worker's idle spin (300 µs) does.
+        // No job comes to release it: the worker's idle spin ([`SPIN`]) does.
         rx.recv_timeout(Duration::from_secs(5))
             .expect("background work ran without a job");
     }
