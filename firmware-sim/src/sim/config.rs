@@ -600,7 +600,10 @@ mod tests {
         assert_eq!(file.whole_steps_in(2e-3), Ok(20));
         assert_eq!(file.whole_steps_in(100e-6), Ok(1));
         // 3e-4 / 100e-6 is 2.9999999999999996 in floating point: still three steps.
-        assert!(std::hint::black_box(3e-4) / 100e-6 < 3.0, "the edge is real");
+        assert!(
+            std::hint::black_box(3e-4) / 100e-6 < 3.0,
+            "the edge is real"
+        );
         assert_eq!(file.whole_steps_in(3e-4), Ok(3));
         // As `tether demo` computes a period from run.period_us.
         assert_eq!(file.whole_steps_in(2000_f64 * 1e-6), Ok(20));
