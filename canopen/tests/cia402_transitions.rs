@@ -1,4 +1,4 @@
-//! Every CiA 402 transition and the statusword it produces (DESIGN §4 table).
+//! Every CiA 402 transition and the statusword it produces (docs/design.md §4 table).
 
 use tether_canopen::cia402::{
     Command, Drive402, OperationMode, State402, Transition, CW_HALT, SW_INTERNAL_LIMIT,
@@ -6,7 +6,7 @@ use tether_canopen::cia402::{
 };
 use State402::*;
 
-/// DESIGN §4: (mask, value) per state.
+/// docs/design.md §4: (mask, value) per state.
 fn expect_status(d: &Drive402, s: State402) {
     let (mask, value) = match s {
         NotReadyToSwitchOn => (0x4F, 0x00),

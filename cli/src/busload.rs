@@ -52,6 +52,38 @@ pub fn budget(config: &RigBusConfig, bitrate_bit_s: f64) -> Result<BusBudget, St
     })
 }
 
+/// What a budget says against the ceiling `max_percent`: `Err` (refuse the run) when one
+/// cycle's steady traffic takes more of the bus, `Ok(Some(warning))` when only the worst
+/// case (every event-driven frame at its highest allowed rate, a fault storm) exceeds the
+/// bus, `Ok(None)` when it all fits.
+pub fn verdict(b: &BusBudget, max_percent: f64) -> Result<Option<String>, String> {
+    let steady = b.steady.load * 100.0;
+    if steady > max_percent {
+        return Err(format!(
+            "the {} bus needs {:.0} bits per cycle = {:.3} ms on the wire of every {:.1} ms SYNC \
+             period at {:.0} kbit/s: {steady:.1} % of the bus, more than \
+             run.max_bus_load_percent = {max_percent} %; lengthen run.period_us (it fits up to \
+             {:.0} Hz), raise {}.bitrate_bit_s or use CAN FD (`tether bus-load` shows the frames)",
+            b.rig,
+            b.steady.nominal_bits,
+            b.steady.wire_time_s * 1e3,
+            b.period_s * 1e3,
+            b.bitrate_bit_s / 1e3,
+            b.steady.max_rate_hz * max_percent / 100.0,
+            b.rig,
+        ));
+    }
+    let worst = b.worst.load * 100.0;
+    Ok((worst > 100.0).then(|| {
+        format!(
+            "the {} bus at worst (every event-driven frame at its highest allowed rate) needs \
+             {worst:.1} % of the bus: in such a burst frames queue into the next SYNC period \
+             (steady: {steady:.1} %)",
+            b.rig
+        )
+    }))
+}
+
 /// A table a person can read.
 pub fn table(b: &BusBudget) -> String {
     use std::fmt::Write as _;

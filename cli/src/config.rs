@@ -97,6 +97,15 @@ pub struct RunSection {
     /// pose, at rest) until the phase ends.
     #[serde(default)]
     pub trajectory: TrajectorySpec,
+    /// The most of a bus one cycle's steady traffic may take, % of its bitrate (wire time
+    /// with worst-case stuffing over the SYNC period). A configuration above it is refused
+    /// before anything starts: past 100 % the frames of one cycle run into the next.
+    #[serde(default = "default_max_bus_load_percent")]
+    pub max_bus_load_percent: f64,
+}
+
+fn default_max_bus_load_percent() -> f64 {
+    100.0
 }
 
 /// `run.trajectory` as written in the file.
@@ -201,6 +210,18 @@ impl RunConfig {
                      neutral pose phase 2 starts from, found {}",
                     1.0 / PAPER_FREQUENCY_HZ,
                     c.run.phase_duration_s
+                ),
+            ));
+        }
+        if !(c.run.max_bus_load_percent.is_finite()
+            && c.run.max_bus_load_percent > 0.0
+            && c.run.max_bus_load_percent <= 100.0)
+        {
+            return Err(bad(
+                "run.max_bus_load_percent",
+                format!(
+                    "a share of the bus in (0, 100] %, found {}",
+                    c.run.max_bus_load_percent
                 ),
             ));
         }
@@ -352,7 +373,7 @@ impl RunConfig {
         if p.is_absolute() {
             p.to_path_buf()
         } else {
-            self.origin.parent().unwrap_or(Path::new(".")).join(p)
+            lexically_normal(&self.origin.parent().unwrap_or(Path::new(".")).join(p))
         }
     }
 
@@ -510,5 +531,43 @@ mod tests {
             e.contains("bad.toml: key `pdo.max_entries`: 1..=64, found 0"),
             "{e}"
         );
+    }
+}
+
+/// `p` with `a/..` pairs taken out, without asking the file system: `config/../out/demo`
+/// reads `out/demo`, as a person would write it. A leading `..` stays.
+pub fn lexically_normal(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for c in p.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir
+                if matches!(out.components().next_back(), Some(Component::Normal(_))) =>
+            {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    if out.as_os_str().is_empty() {
+        out.push(".");
+    }
+    out
+}
+
+#[cfg(test)]
+mod lexically_normal_tests {
+    use super::lexically_normal;
+    use std::path::Path;
+
+    #[test]
+    fn parent_steps_cancel_the_folder_before_them() {
+        let n = |s: &str| lexically_normal(Path::new(s)).display().to_string();
+        assert_eq!(n("config/../out/demo"), "out/demo");
+        assert_eq!(n("./config/./demo.toml"), "config/demo.toml");
+        assert_eq!(n("../x/../y"), "../y");
+        assert_eq!(n("/a/b/../c"), "/a/c");
+        assert_eq!(n("config/.."), ".");
     }
 }

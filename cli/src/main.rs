@@ -4,10 +4,17 @@
 //! depends on the simulator.
 //!
 //! Exit codes: 0 success, 1 the run failed or a drive faulted (a fault stop), 2 bad input
-//! (arguments, configuration, rig files; nothing was started), 130 interrupted (SIGINT or
-//! SIGTERM; drives quick-stopped and disabled, outputs flushed). `demo` and `run` write
-//! `summary.json` on every exit path but bad input.
+//! (arguments, configuration, rig files; nothing was started), 130 interrupted by SIGINT
+//! and 143 by SIGTERM (drives quick-stopped and disabled, outputs flushed). `demo` and `run`
+//! write `summary.json` on every exit path but bad input.
+//!
+//! Logging: `RUST_LOG` (tracing's filter syntax, e.g. `RUST_LOG=tether_drivers=debug`), or
+//! `-v` (info), `-vv` (debug), `-vvv` (trace); warnings only by default. Logs go to stderr.
+//!
+//! `TETHER_CHECK_ARGS=1`: parse the arguments, print `arguments accepted` and exit 0 (or 2
+//! with the usage error), touching nothing: how the docs' commands are checked as written.
 
+mod bus_log;
 mod busload;
 mod config;
 mod deferred;
@@ -15,6 +22,7 @@ mod experiment;
 mod observer;
 mod outcome;
 mod rigs;
+mod signals;
 mod tools;
 mod workers;
 
@@ -30,6 +38,9 @@ use clap::{Parser, Subcommand};
 #[derive(Parser, Debug)]
 #[command(name = "tether", version, about)]
 struct Cli {
+    /// More log output on stderr: -v info, -vv debug, -vvv trace (`RUST_LOG` overrides).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
     #[command(subcommand)]
     command: Command,
 }
@@ -227,6 +238,11 @@ fn main() -> ExitCode {
             };
         }
     };
+    if std::env::var_os("TETHER_CHECK_ARGS").is_some_and(|v| v == "1") {
+        println!("arguments accepted");
+        return ExitCode::SUCCESS;
+    }
+    tether_drivers::logging::init("tether", cli.verbose);
     // The demo's simulators, bus loggers and control loop hand each other every SYNC
     // cycle: on one thread those hand-offs are function calls, across threads they are
     // wake-ups (a 15 s demo: 0.62 s wall on one thread, 1.0 s on two workers). Against
@@ -258,33 +274,14 @@ fn main() -> ExitCode {
         }
         Err(Failure::Interrupted) => {
             eprintln!("tether: interrupted; drives disabled, outputs flushed");
-            ExitCode::from(130)
+            ExitCode::from(signals::interrupted_exit_code())
         }
     }
 }
 
 async fn dispatch(command: Command) -> Result<(), Failure> {
     let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        tokio::spawn(async move {
-            if tokio::signal::ctrl_c().await.is_ok() {
-                stop.store(true, Ordering::Relaxed);
-            }
-        });
-    }
-    #[cfg(unix)]
-    {
-        let stop = stop.clone();
-        if let Ok(mut term) =
-            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        {
-            tokio::spawn(async move {
-                term.recv().await;
-                stop.store(true, Ordering::Relaxed);
-            });
-        }
-    }
+    signals::install(&stop);
     let outcome = match command {
         // These two decide themselves whether a signal interrupted them (a run that
         // completed as the signal came is a success, and says so).
@@ -352,6 +349,8 @@ async fn dispatch(command: Command) -> Result<(), Failure> {
     outcome
 }
 
+/// `tether bus-load`: the budget of each bus, and what `demo` and `run` would say of it (a
+/// configuration they refuse is shown, not refused: this is the tool to see why).
 fn bus_load(path: &std::path::Path, json: bool) -> anyhow::Result<()> {
     let cfg = config::RunConfig::load(path)?;
     let (leader, follower) = rigs::bus_configs(&cfg)?;
@@ -364,9 +363,14 @@ fn bus_load(path: &std::path::Path, json: bool) -> anyhow::Result<()> {
             "{}",
             serde_json::to_string_pretty(&budgets).context("serialising")?
         );
-    } else {
-        for b in &budgets {
-            println!("{}", busload::table(b));
+        return Ok(());
+    }
+    for b in &budgets {
+        println!("{}", busload::table(b));
+        match busload::verdict(b, cfg.run.max_bus_load_percent) {
+            Ok(None) => println!("  fits: `tether demo` and `tether run` accept it\n"),
+            Ok(Some(w)) => println!("  accepted, with a warning: {w}\n"),
+            Err(why) => println!("  refused by `tether demo` and `tether run`: {why}\n"),
         }
     }
     Ok(())

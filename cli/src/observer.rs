@@ -140,7 +140,7 @@ impl TelemetryObserver {
         let progress = if show_progress {
             let pb = ProgressBar::new(total_cycles);
             pb.set_style(
-                ProgressStyle::with_template("{prefix:>24} [{bar:40}] {pos}/{len} cycles {msg}")
+                ProgressStyle::with_template("{prefix:>30} [{bar:40}] {pos}/{len} cycles")
                     .unwrap_or_else(|_| ProgressStyle::default_bar())
                     .progress_chars("=> "),
             );
@@ -181,13 +181,8 @@ impl Observer for TelemetryObserver {
     ) {
         let row = Row::new(phase, fb, sp, rec, i);
         self.recorder.write(move |r| r.record(row.line()));
+        // The bar's prefix names the phase; no message repeats it.
         self.progress.inc(1);
-        if self.progress.position().is_multiple_of(500) {
-            self.progress.set_message(match phase {
-                Phase::Record => "phase 1 (record)",
-                Phase::Track => "phase 2 (track)",
-            });
-        }
     }
 
     fn should_stop(&self) -> bool {

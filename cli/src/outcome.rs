@@ -23,7 +23,7 @@ pub enum Outcome {
     Completed,
     /// Something stopped it (see `error`); exit code 1.
     Stopped,
-    /// SIGINT or SIGTERM; exit code 130.
+    /// SIGINT or SIGTERM; exit code 130 or 143 (128 + the signal's number).
     Interrupted,
 }
 
@@ -33,7 +33,7 @@ impl Outcome {
         match self {
             Outcome::Completed => 0,
             Outcome::Stopped => 1,
-            Outcome::Interrupted => 130,
+            Outcome::Interrupted => crate::signals::interrupted_exit_code(),
         }
     }
 }

@@ -17,6 +17,7 @@ use tether_host::teleop::build_model;
 use tether_models::puma::{FollowerPlant, FollowerRig};
 use tether_models::stewart::{LeaderPlant, LeaderRig};
 
+use crate::bus_log::LoggedBus;
 use crate::config::{rig_bus_from_plant, RunConfig, Transport};
 use crate::experiment::{self, Execution, ExperimentReport, FileRecord};
 use crate::outcome::{conclude, join_error, report_outcome, HostSummary, Speed};
@@ -159,12 +160,90 @@ fn check_configs(rigs: &Rigs, l: &RigBusConfig, f: &RigBusConfig) -> anyhow::Res
     Ok(())
 }
 
-/// The output folder, created: the first thing a run leaves on disk, so it is made only
-/// once every input checked out.
+/// Both buses' budgets, checked against `run.max_bus_load_percent`: a configuration whose
+/// steady traffic does not fit a bus is refused, naming the file and the key; what only
+/// the worst case exceeds comes back as warnings.
+pub fn checked_budgets(
+    cfg: &RunConfig,
+    (l, f): (&RigBusConfig, &RigBusConfig),
+) -> anyhow::Result<(Vec<crate::busload::BusBudget>, Vec<String>)> {
+    let mut budgets = Vec::new();
+    let mut warnings = Vec::new();
+    for (c, bitrate) in [
+        (l, cfg.leader.bitrate_bit_s),
+        (f, cfg.follower.bitrate_bit_s),
+    ] {
+        let b = crate::busload::budget(c, bitrate).map_err(anyhow::Error::msg)?;
+        match crate::busload::verdict(&b, cfg.run.max_bus_load_percent) {
+            Ok(w) => warnings.extend(w),
+            Err(why) => {
+                return Err(anyhow!(
+                    "{}: key `run.period_us`: {why}",
+                    cfg.origin.display()
+                ))
+            }
+        }
+        budgets.push(b);
+    }
+    Ok((budgets, warnings))
+}
+
+/// What a run writes into its output folder: the files of an earlier run there are
+/// removed first, so that a folder holds one run only (an interrupted run would otherwise
+/// leave its partial files beside an earlier run's complete ones).
+const RUN_FILES: &[(&str, &str)] = &[
+    ("metrics.json", ""),
+    ("summary.json", ""),
+    ("timing.json", ""),
+    ("fig7-", ".png"),
+    ("fig7-", ".svg"),
+    ("telemetry-", ".csv"),
+    ("bus-", ".log"),
+];
+
+fn is_run_file(name: &str) -> bool {
+    RUN_FILES.iter().any(|(start, end)| {
+        if end.is_empty() {
+            name == *start
+        } else {
+            name.len() > start.len() + end.len() && name.starts_with(start) && name.ends_with(end)
+        }
+    })
+}
+
+/// Remove an earlier run's files from `dir` (only those, never anything else a user keeps
+/// there); how many were removed.
+fn clear_previous_run(dir: &Path) -> anyhow::Result<usize> {
+    let mut removed = 0;
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    for e in entries {
+        let e = e.with_context(|| format!("cannot list {}", dir.display()))?;
+        let is_file = e.file_type().map(|t| t.is_file()).unwrap_or(false);
+        let name = e.file_name();
+        if is_file && name.to_str().is_some_and(is_run_file) {
+            std::fs::remove_file(e.path()).with_context(|| {
+                format!("cannot remove an earlier run's {}", e.path().display())
+            })?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
+/// The output folder, created and holding no earlier run's files: the first thing a run
+/// leaves on disk, so it is made only once every input checked out.
 fn out_dir(cfg: &RunConfig, out: Option<PathBuf>) -> anyhow::Result<PathBuf> {
-    let dir = out.unwrap_or_else(|| cfg.resolve(&cfg.run.output_dir));
+    let dir = match out {
+        Some(d) => crate::config::lexically_normal(&d),
+        None => cfg.resolve(&cfg.run.output_dir),
+    };
     std::fs::create_dir_all(&dir)
         .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
+    let removed = clear_previous_run(&dir)?;
+    if removed > 0 {
+        tracing::info!(folder = %dir.display(), removed, "removed an earlier run's files");
+    }
     Ok(dir)
 }
 
@@ -185,8 +264,9 @@ struct BusFigures {
     log: RecordStats,
 }
 
+/// `metrics.json` of `demo` and `run` alike: the deterministic figures of a completed run.
 #[derive(Serialize)]
-struct DemoMetrics {
+struct RunMetrics {
     config: PathBuf,
     pacing: &'static str,
     experiment: ExperimentReport,
@@ -281,6 +361,19 @@ async fn host_part<A: CanBus, B: CanBus>(
     Ok((exec, hosts))
 }
 
+/// The buses' budgets; a run that does not fit is bad input. Worst-case warnings go to
+/// stderr.
+fn budgets_or_refuse(
+    cfg: &RunConfig,
+    configs: (&RigBusConfig, &RigBusConfig),
+) -> Result<Vec<crate::busload::BusBudget>, Failure> {
+    let (budgets, warnings) = checked_budgets(cfg, configs).map_err(Failure::BadInput)?;
+    for w in warnings {
+        eprintln!("tether: warning: {w}");
+    }
+    Ok(budgets)
+}
+
 /// `tether demo`.
 pub async fn demo(
     path: &Path,
@@ -302,12 +395,7 @@ pub async fn demo(
     let rigs = load_rigs(&cfg).map_err(Failure::BadInput)?;
     let (leader_cfg, follower_cfg) = configs_for(&cfg, &rigs);
     check_configs(&rigs, &leader_cfg, &follower_cfg).map_err(Failure::BadInput)?;
-    let budget = vec![
-        crate::busload::budget(&leader_cfg, cfg.leader.bitrate_bit_s)
-            .map_err(|e| Failure::BadInput(anyhow!(e)))?,
-        crate::busload::budget(&follower_cfg, cfg.follower.bitrate_bit_s)
-            .map_err(|e| Failure::BadInput(anyhow!(e)))?,
-    ];
+    let budget = budgets_or_refuse(&cfg, (&leader_cfg, &follower_cfg))?;
     let (BuiltRig::Leader(leader_rig), BuiltRig::Follower(follower_rig)) = (
         rigs.leader_sim
             .build()
@@ -481,7 +569,7 @@ pub async fn demo(
             }
         };
         let log_of = |k: usize| summary.bus_logs.get(k).map(|f| f.lines).unwrap_or_default();
-        let metrics = DemoMetrics {
+        let metrics = RunMetrics {
             config: path.to_path_buf(),
             pacing: "lock-step",
             simulators: sim_figures,
@@ -518,12 +606,13 @@ fn print_summary(report: &ExperimentReport, sims: &[(String, SimFigures)], out: 
         );
     }
     println!(
-        "outputs in {}: metrics.json, summary.json, fig7-*.png/svg, telemetry-*.csv, bus-*.log",
+        "outputs in {}: metrics.json, timing.json, summary.json, fig7-*.png/svg, telemetry-*.csv, bus-*.log",
         out.display()
     );
 }
 
-/// `tether run`: the experiment over SocketCAN.
+/// `tether run`: the experiment over SocketCAN. It writes what `demo` writes, in the same
+/// layout; its bus logs hold the host's view of each bus (what it sent and received).
 pub async fn run(
     path: &Path,
     out: Option<PathBuf>,
@@ -547,14 +636,21 @@ pub async fn run(
     let rigs = load_rigs(&cfg).map_err(Failure::BadInput)?;
     let (leader_cfg, follower_cfg) = configs_for(&cfg, &rigs);
     check_configs(&rigs, &leader_cfg, &follower_cfg).map_err(Failure::BadInput)?;
-    let lbus = SocketCanBus::open(&li).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
-    let fbus = SocketCanBus::open(&fi).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+    let budget = budgets_or_refuse(&cfg, (&leader_cfg, &follower_cfg))?;
+    let lsock = SocketCanBus::open(&li).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+    let fsock = SocketCanBus::open(&fi).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
     let out = out_dir(&cfg, out).map_err(Failure::BadInput)?;
     let clock: SharedClock = Arc::new(tether_drivers::MonotonicClock);
+    let logged = |bus, file: &str, iface: &str| {
+        LoggedBus::new(bus, &out.join(file), iface, clock.clone())
+            .map_err(|e| Failure::Run(anyhow!("{e}")))
+    };
+    let lbus = logged(lsock, "bus-leader.log", &li)?;
+    let fbus = logged(fsock, "bus-follower.log", &fi)?;
     let host = host_part(
-        (lbus, fbus),
+        (&lbus, &fbus),
         (leader_cfg, follower_cfg),
-        (clock.clone(), clock),
+        (clock.clone(), clock.clone()),
         &cfg,
         &rigs,
         &out,
@@ -562,12 +658,49 @@ pub async fn run(
         stop,
     )
     .await;
-    let (summary, report) = conclude(host, Vec::new());
+    let mut errors = Vec::new();
+    let mut logs = Vec::new();
+    for (file, bus) in [("bus-leader.log", &lbus), ("bus-follower.log", &fbus)] {
+        match bus.finish() {
+            Ok(lines) => logs.push(FileRecord {
+                file: file.into(),
+                lines,
+            }),
+            Err(e) => errors.push(format!("{file}: {e}")),
+        }
+    }
+    let (mut summary, report) = conclude(host, errors);
+    summary.bus_logs = logs;
     if let Some(report) = report {
-        experiment::write_metrics(&out.join("metrics.json"), &report).map_err(Failure::Run)?;
-        experiment::write_metrics(&out.join("timing.json"), &report.timing)
+        let bus_fig = |name: &str, bus: &LoggedBus<SocketCanBus>, log: RecordStats| {
+            // The host's socket sees every frame on the bus: its own sends and the rest.
+            let s = bus.stats();
+            BusFigures {
+                rig: name.into(),
+                frames: s.tx_frames + s.rx_frames,
+                nominal_bits: s.tx_bits.nominal + s.rx_bits.nominal,
+                log,
+            }
+        };
+        let log_of = |k: usize| summary.bus_logs.get(k).map(|f| f.lines).unwrap_or_default();
+        let metrics = RunMetrics {
+            config: path.to_path_buf(),
+            pacing: match cfg.run.pacing {
+                crate::config::PacingName::LockStep => "lock-step",
+                crate::config::PacingName::RealTime => "real-time",
+            },
+            simulators: Vec::new(),
+            buses: vec![
+                bus_fig("leader", &lbus, log_of(0)),
+                bus_fig("follower", &fbus, log_of(1)),
+            ],
+            bus_budget: budget,
+            experiment: report,
+        };
+        experiment::write_metrics(&out.join("metrics.json"), &metrics).map_err(Failure::Run)?;
+        experiment::write_metrics(&out.join("timing.json"), &metrics.experiment.timing)
             .map_err(Failure::Run)?;
-        print_summary(&report, &[], &out);
+        print_summary(&metrics.experiment, &[], &out);
     }
     report_outcome(&summary, &out)
 }

@@ -96,6 +96,39 @@ fn a_sync_period_between_two_physics_steps_names_the_key_and_the_step() {
 }
 
 #[test]
+fn a_cycle_the_bus_cannot_carry_is_refused_naming_the_key_and_the_load() {
+    // 1 ms: one cycle's 1435 bits take 1.435 ms of the bus at 1 Mbit/s.
+    let s = Setup::new(|c| c.replace("period_us = 2000", "period_us = 1000"));
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "run.toml",
+            "key `run.period_us`",
+            "the leader bus needs",
+            "1.357 ms on the wire of every 1.0 ms SYNC period at 1000 kbit/s: 135.7 % of the bus",
+            "more than run.max_bus_load_percent = 100 %",
+        ],
+    );
+    // A lower ceiling refuses the default period too, and a ceiling over 100 % is no ceiling.
+    let s = Setup::new(|c| c.replace("pacing = ", "max_bus_load_percent = 50.0\npacing = "));
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "key `run.period_us`",
+            "more than run.max_bus_load_percent = 50 %",
+        ],
+    );
+    let s = Setup::new(|c| c.replace("pacing = ", "max_bus_load_percent = 150.0\npacing = "));
+    refused(
+        &demo(&s),
+        &s,
+        &["key `run.max_bus_load_percent`", "(0, 100] %"],
+    );
+}
+
+#[test]
 fn a_missing_rig_file_names_the_key_that_names_it() {
     let s = Setup::new(|c| c.replace("leader-sim.toml", "no-such-sim.toml"));
     refused(

@@ -27,6 +27,18 @@ fn demo(out: &Path, physics_worker: &str) -> serde_json::Value {
 fn demo_tracks_within_five_percent_and_is_deterministic() {
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
+    // An earlier run's files in the folder go before the run writes (a folder holds one
+    // run); a file of the user's stays.
+    let stale = [
+        "fig7-phase2-9-old.png",
+        "telemetry-phase9.csv",
+        "bus-x.log",
+        "summary.json",
+    ];
+    for f in stale {
+        std::fs::write(a.path().join(f), "stale").unwrap();
+    }
+    std::fs::write(a.path().join("notes.txt"), "mine").unwrap();
     // One run with the follower's physics on a thread of its own, one without: the
     // outputs must not depend on which thread ran what.
     let ma = demo(a.path(), "on");
@@ -46,6 +58,22 @@ fn demo_tracks_within_five_percent_and_is_deterministic() {
     assert!(
         a.path().join("timing.json").exists(),
         "wall-clock timing is reported apart"
+    );
+    for f in &stale[..3] {
+        assert!(
+            !a.path().join(f).exists(),
+            "{f} of an earlier run is still there"
+        );
+    }
+    let summary = std::fs::read_to_string(a.path().join("summary.json")).unwrap();
+    assert!(
+        summary.contains("\"completed\""),
+        "summary.json is this run's"
+    );
+    assert_eq!(
+        std::fs::read_to_string(a.path().join("notes.txt")).unwrap(),
+        "mine",
+        "a file that is not a run's output is left alone"
     );
     let runs = ma["experiment"]["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 2, "fixed and adaptive λ");

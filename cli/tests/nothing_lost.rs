@@ -1,7 +1,7 @@
 //! Nothing lost: `tether demo` interrupted by SIGINT or SIGTERM, stopped by a fault, or
 //! with a worker (a simulator) panicking, leaves complete telemetry lines and parseable bus
 //! logs whose counts match `summary.json`, which says how the run ended; the exit code
-//! tells a fault stop (1) from an interrupt (130).
+//! tells a fault stop (1) from an interrupt (128 + the signal: 130 SIGINT, 143 SIGTERM).
 
 mod support;
 
@@ -76,7 +76,7 @@ fn candump_line(line: &str) -> bool {
         && hex(data)
 }
 
-fn interrupt_with(signal: &str) {
+fn interrupt_with(signal: &str, code: i32) {
     // Long phases: the signal surely comes mid-run.
     let s = Setup::new(|c| c.replace("phase_duration_s = 5.0", "phase_duration_s = 30.0"));
     let child = Command::new(env!("CARGO_BIN_EXE_tether"))
@@ -99,11 +99,11 @@ fn interrupt_with(signal: &str) {
         t0.elapsed(),
         err.trim()
     );
-    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert_eq!(out.status.code(), Some(code), "{err}");
     assert!(err.contains("interrupted"), "{err}");
     let sum = summary(&s.out);
     assert_eq!(sum["outcome"], "interrupted", "{sum}");
-    assert_eq!(sum["exit_code"], 130);
+    assert_eq!(sum["exit_code"], code);
     // Both rigs were brought to rest and disabled.
     assert!(
         sum["safe_stop"]["at_rest_after"].as_u64().is_some(),
@@ -118,12 +118,12 @@ fn interrupt_with(signal: &str) {
 
 #[test]
 fn sigint_leaves_complete_outputs_and_exit_130() {
-    interrupt_with("INT");
+    interrupt_with("INT", 130);
 }
 
 #[test]
-fn sigterm_leaves_complete_outputs_and_exit_130() {
-    interrupt_with("TERM");
+fn sigterm_leaves_complete_outputs_and_exit_143() {
+    interrupt_with("TERM", 143);
 }
 
 #[test]

@@ -25,6 +25,8 @@ pub mod bus;
 pub mod cia402;
 pub mod clock;
 pub mod error;
+#[cfg(feature = "logging")]
+pub mod logging;
 pub mod probe;
 pub mod socketcan_bus;
 pub mod stats;

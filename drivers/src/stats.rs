@@ -96,7 +96,7 @@ pub struct Bitrate {
 }
 
 impl Bitrate {
-    /// Classic CAN at 1 Mbit/s, Tether's default (DESIGN §4).
+    /// Classic CAN at 1 Mbit/s, Tether's default (docs/design.md §4).
     pub const CLASSIC_1M: Bitrate = Bitrate::classic(1_000_000);
 
     /// A classic bus: one bitrate.
@@ -367,8 +367,9 @@ mod tests {
 
     #[test]
     fn load_of_one_cycle_matches_the_design_budget() {
-        // DESIGN §4: SYNC + 6 eight-byte TPDOs + 6 four-byte RPDOs = 1435 bits = 1.435 ms at
-        // 1 Mbit/s; over a 1 ms cycle that is 143.5 % (does not fit), over 2 ms 71.75 %.
+        // docs/design.md §4: SYNC + 6 eight-byte TPDOs + 6 four-byte RPDOs = 1435 bits =
+        // 1.435 ms at 1 Mbit/s; over a 1 ms cycle that is 143.5 % (does not fit), over 2 ms
+        // 71.75 %.
         let r = StatsRecorder::new();
         r.record_tx(&classic(0x080, &[]));
         for n in 1..=6 {

@@ -1,4 +1,4 @@
-//! `tether-sim` as a separate process on vcan0 (DESIGN §6 rung 4): ready line, SDO
+//! `tether-sim` as a separate process on vcan0 (docs/design.md §6 rung 4): ready line, SDO
 //! bring-up, lock-step SYNC cycles answered with TPDOs, clean SIGTERM with a summary.
 //!
 //! Needs a kernel with vcan: runs only with `TETHER_VCAN=1` (tests/vcan/run.sh sets it

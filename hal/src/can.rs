@@ -72,7 +72,7 @@ mod tests {
 
     #[test]
     fn classic_bits_match_the_design_budget() {
-        // DESIGN §4: SYNC 55 bits, 4-byte PDO 95, 8-byte PDO 135.
+        // docs/design.md §4: SYNC 55 bits, 4-byte PDO 95, 8-byte PDO 135.
         assert_eq!(classic_frame_bits_worst_case(false, 0), 55);
         assert_eq!(classic_frame_bits_worst_case(false, 4), 95);
         assert_eq!(classic_frame_bits_worst_case(false, 8), 135);

@@ -1,5 +1,6 @@
 //! Bus budget: the bits one control cycle puts on a bus, with worst-case bit stuffing, and
-//! the load that means at a bitrate and cycle period (DESIGN §4: the budget is physics).
+//! the load that means at a bitrate and cycle period (docs/design.md §4: the budget is
+//! physics).
 
 use serde::Serialize;
 use tether_hal::can::{classic_frame_bits_worst_case, fd_frame_bits_worst_case};
@@ -84,7 +85,7 @@ mod tests {
 
     #[test]
     fn the_design_example_needs_1435_bits_and_fits_700_hz() {
-        // DESIGN §4: SYNC + 6 eight-byte TPDOs + 6 four-byte RPDOs at 1 Mbit/s.
+        // docs/design.md §4: SYNC + 6 eight-byte TPDOs + 6 four-byte RPDOs at 1 Mbit/s.
         let mut l = CycleLayout::default();
         l.push("SYNC", 0, false, 1.0);
         l.push("TPDO", 8, false, 6.0);

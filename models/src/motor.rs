@@ -200,7 +200,7 @@ impl Armature {
 mod tests {
     use super::*;
 
-    /// Stewart leg motor, DESIGN §3 (Table III with the unit fixes).
+    /// Stewart leg motor, docs/design.md §3 (Table III with the unit fixes).
     fn stewart_motor() -> DcMotorParams {
         DcMotorParams {
             resistance_ohm: 3.6,

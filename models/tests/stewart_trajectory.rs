@@ -86,7 +86,7 @@ fn trajectory_80_fits_the_rig_and_asks_about_20_volts() {
         d.voltage_v,
         rig.supply_v
     );
-    // DESIGN §3: about 0.034 m/s, 16 400 rpm, 20 V of back-EMF.
+    // docs/design.md §3: about 0.034 m/s, 16 400 rpm, 20 V of back-EMF.
     assert!(
         (d.leg_speed_m_s - 0.034).abs() < 0.002,
         "{}",

@@ -1,6 +1,7 @@
-"""The generated DBCs (docs/dbc/*.dbc) against tools nobody here wrote (DESIGN §6 rung 5):
-cantools decodes every frame of a `tether demo` run's candump logs, read with python-can's
-log reader, and every decoded PDO signal equals what `tether` logged for the same cycle.
+"""The generated DBCs (docs/dbc/*.dbc) against tools nobody here wrote (docs/design.md §6
+rung 5): cantools decodes every frame of a `tether demo` run's candump logs, read with
+python-can's log reader, and every decoded PDO signal equals what `tether` logged for the
+same cycle.
 
 How frames map to telemetry rows (the telemetry has no cycle index, so the test derives it):
 

@@ -102,7 +102,7 @@ def test_one_percent_frame_loss_brings_up_with_retries_and_never_hides_a_loss(tm
     assert sum(missing.values()) > 0, summary
     if run.returncode == 0:
         assert summary["outcome"] == "completed"
-        metrics = json.loads((tmp_path / "out/metrics.json").read_text())
+        metrics = json.loads((tmp_path / "out/metrics.json").read_text())["experiment"]
         cycles = [r["missing_feedback_cycles"] for r in metrics["runs"]]
         print("1 % loss: the run completed; cycles with missing feedback", cycles)
     else:

@@ -1,5 +1,5 @@
-"""Hardware-in-the-loop suite over SocketCAN (DESIGN §6 rung 4-5): `tether-sim` processes
-(or real drives) on two buses, `tether run` as the host, and tools nobody here wrote
+"""Hardware-in-the-loop suite over SocketCAN (docs/design.md §6 rung 4-5): `tether-sim`
+processes (or real drives) on two buses, `tether run` as the host, and tools nobody here wrote
 watching the wire: can-utils' `candump` records both buses, `canbusload` measures them, and
 python-can + cantools decode the recording through our DBC.
 
@@ -218,7 +218,7 @@ def lockstep(tmp_path_factory):
 def test_lockstep_run_matches_the_in_process_demo(lockstep):
     _, out, _ = lockstep
     expected = json.loads(Path(os.environ["TETHER_INPROCESS_METRICS"]).read_text())["experiment"]
-    got = json.loads((out / "metrics.json").read_text())
+    got = json.loads((out / "metrics.json").read_text())["experiment"]
     assert len(got["runs"]) == len(expected["runs"]) == 2
     for g, e in zip(got["runs"], expected["runs"]):
         assert g["damping"] == e["damping"]
@@ -245,8 +245,16 @@ def test_the_recorded_bus_decodes_to_the_telemetry(lockstep, i, rig):
     rows = dbc_check.telemetry_rows(out)
     frames, s0, checked, worst = dbc_check.check_against_telemetry(db, rig, capture, rows)
     assert frames == n > 50_000
-    print(f"{rig}: candump recorded {frames} frames; row 0 = SYNC {s0}; {checked} feedback "
-          f"values equal the telemetry; worst {worst}")
+    # `tether run`'s own log of the bus (what the host sent and received) is candump -l too,
+    # as long as summary.json says, and holds nearly every frame candump saw: all but what
+    # went by before the host opened the bus or after it closed it.
+    summary = json.loads((out / "summary.json").read_text())
+    lines = {l["file"]: l["lines"] for l in summary["bus_logs"]}[f"bus-{rig}.log"]
+    host_frames = sum(1 for _ in can.LogReader(out / f"bus-{rig}.log"))
+    assert lines["dropped"] == 0 and lines["written"] == host_frames, lines
+    assert 0 <= n - host_frames <= max(50, n // 100), (n, host_frames)
+    print(f"{rig}: candump recorded {frames} frames, tether run's log {host_frames}; row 0 = "
+          f"SYNC {s0}; {checked} feedback values equal the telemetry; worst {worst}")
 
 
 def test_canbusload_agrees_with_our_bus_load(lockstep):
@@ -288,7 +296,7 @@ def test_realtime_run_tracks_within_target_and_budget(tmp_path):
                       .replace('"../', f'"{ROOT}/'))
     sim = "real-time" if (not HIL_BUSES or os.environ.get("TETHER_HIL_SIM") == "1") else None
     out, _ = recorded_run(tmp_path, config, buses, sim)
-    got = json.loads((out / "metrics.json").read_text())
+    got = json.loads((out / "metrics.json").read_text())["experiment"]
     timing = dict(json.loads((out / "timing.json").read_text()))
     for rig in ("leader", "follower"):
         t = timing[rig]

@@ -182,7 +182,7 @@ def test_stuffing_and_crc_are_the_can_ones():
     assert busload.stuff_count([0] * 9) == 1 and busload.stuff_count([0] * 10) == 2
     assert busload.stuff_count([0, 0, 0, 0, 0, 1, 1, 1, 1]) == 2  # the stuff bit joins the 1s
     sync = can.Message(arbitration_id=0x080, data=b"", is_extended_id=False)
-    assert busload.worst_bits(sync) == 55  # DESIGN §4
+    assert busload.worst_bits(sync) == 55  # docs/design.md §4
     full = can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False)
     assert busload.worst_bits(full) == 135
     for m in (sync, full, can.Message(arbitration_id=0x7FF, data=b"\xff" * 8, is_extended_id=False),

@@ -1,4 +1,4 @@
-"""Stock python-can tools and tether-monitor on a live vcan bus (DESIGN §6 rung 5).
+"""Stock python-can tools and tether-monitor on a live vcan bus (docs/design.md §6 rung 5).
 
 While `tether-sim` (both rigs, lock-step) and a short `tether run` put the real traffic on
 vcan0/vcan1: `python -m can.logger` records vcan0, and `tether-monitor` watches vcan0 live

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The vcan tier (DESIGN §6, rung 4-5): build the test binaries that need real SocketCAN on
+# The vcan tier (docs/design.md §6, rung 4-5): build the test binaries that need real SocketCAN on
 # the host, then run them all in one vcan session (native, or one VM boot) through
 # run.sh. Nothing is compiled inside the VM.
 #
@@ -14,13 +14,19 @@ cd "$root"
 
 prefixes=(transport_socketcan sim_vcan)
 
-echo "vcan suite: building test binaries on the host" >&2
+# The workspace's test build, as tests/run-all.sh made it: the same package selection, so
+# the same features, so nothing is compiled again here (a smaller -p selection would unify
+# other features and rebuild half the tree). Its JSON names the test binaries and the dev
+# build of tether-sim.
+echo "vcan suite: finding the test binaries of the workspace's test build" >&2
+artifacts=$(mktemp "${TMPDIR:-/tmp}/tether-vcan-artifacts.XXXXXX")
+trap 'rm -f "$artifacts"' EXIT
+cargo test --workspace --no-run --message-format=json 2>/dev/null >"$artifacts"
 mapfile -t bins < <(
-  cargo test -p tether-tests -p tether-firmware-sim --tests --no-run --message-format=json 2>/dev/null |
-    python3 -c '
+  python3 - "$artifacts" "${prefixes[@]}" <<'PY'
 import json, sys
-prefixes = sys.argv[1:]
-for line in sys.stdin:
+path, prefixes = sys.argv[1], sys.argv[2:]
+for line in open(path):
     try:
         m = json.loads(line)
     except ValueError:
@@ -28,7 +34,7 @@ for line in sys.stdin:
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["kind"] == ["test"]:
         if any(m["target"]["name"].startswith(p) for p in prefixes):
             print(m["executable"])
-' "${prefixes[@]}"
+PY
 )
 if [ "${#bins[@]}" -eq 0 ]; then
   echo "vcan suite: no test binaries found for: ${prefixes[*]}" >&2
@@ -38,19 +44,21 @@ fi
 # Rung 5 in the same session: python canopen as the master of tether-sim's drive firmware
 # over vcan0 (tests/python/test_canopen_interop.py). tether-sim and the venv are prepared
 # on the host; TETHER_* variables reach the VM.
-echo "vcan suite: building tether-sim and the python venv on the host" >&2
 TETHER_INTEROP_DRIVE=$(
-  cargo build -p tether-firmware-sim --bin tether-sim --message-format=json |
-    python3 -c '
+  python3 - "$artifacts" <<'PY'
 import json, sys
-for line in sys.stdin:
-    m = json.loads(line)
-    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "tether-sim":
+for line in open(sys.argv[1]):
+    try:
+        m = json.loads(line)
+    except ValueError:
+        continue
+    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "tether-sim" and m.get("executable"):
         print(m["executable"])
-'
+        break
+PY
 )
 if [ ! -x "$TETHER_INTEROP_DRIVE" ]; then
-  echo "vcan suite: building tether-sim gave no executable" >&2
+  echo "vcan suite: the test build gave no tether-sim executable" >&2
   exit 1
 fi
 TETHER_INTEROP_PYTHON=$("$root/tests/python/setup-venv.sh")
@@ -68,7 +76,7 @@ TETHER_INPROCESS_METRICS="$reference/metrics.json"
 export TETHER_BIN_DIR TETHER_INPROCESS_METRICS
 
 inside=$(mktemp "${TMPDIR:-/tmp}/tether-vcan-inside.XXXXXX.sh")
-trap 'rm -f "$inside"; rm -rf "$reference"' EXIT
+trap 'rm -f "$inside" "$artifacts"; rm -rf "$reference"' EXIT
 cat > "$inside" <<'INSIDE'
 #!/usr/bin/env bash
 # Runs inside the vcan session: every binary, all of them even if one fails.

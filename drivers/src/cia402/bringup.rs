@@ -256,6 +256,7 @@ impl<B: CanBus> Session<'_, B> {
             // configured yet, so a second reset undoes nothing.
             retries += 1;
             self.rig.stats_mut().nmt_retries += 1;
+            tracing::warn!(bus = %self.bus(), ?silent, "no boot-up heard: NMT reset sent again");
             for i in silent {
                 let node = self.rig.core.axes()[i].node();
                 self.rig
@@ -579,15 +580,27 @@ pub async fn bring_up<B: CanBus>(
             BringUpError::from_profile(&core.config().name, p, Step::ProfileCheck, m)
         })?;
     }
+    let name = core.config().name.clone();
     let mut rig = Cia402Rig::new(bus, core, clock);
+    tracing::info!(rig = %name, bus = %rig.bus().name(), "bring-up: reset communication");
     let mut s = Session {
         rig: &mut rig,
         failed: None,
     };
-    s.reset().await?;
-    s.check().await?;
-    s.configure().await?;
-    s.start().await?;
+    let logged = |r: Result<(), BringUpError>| {
+        if let Err(e) = &r {
+            tracing::error!(rig = %name, "bring-up failed: {e}");
+        }
+        r
+    };
+    logged(s.reset().await)?;
+    tracing::info!(rig = %name, "bring-up: identity, device type, required objects");
+    logged(s.check().await)?;
+    tracing::info!(rig = %name, "bring-up: PDO mapping, mode, cycle period");
+    logged(s.configure().await)?;
+    tracing::info!(rig = %name, "bring-up: NMT start, first feedback");
+    logged(s.start().await)?;
     rig.core.start_running();
+    tracing::info!(rig = %name, "bring-up: done, every drive validated (none enabled)");
     Ok(rig)
 }

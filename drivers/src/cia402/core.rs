@@ -357,6 +357,12 @@ impl RigCore {
 
     fn on_emcy(&mut self, node: NodeId, msg: EmcyMessage) {
         self.counters.emcys += 1;
+        tracing::warn!(
+            bus = %self.config.name,
+            node = node.raw(),
+            code = format_args!("0x{:04X}", msg.code),
+            "EMCY"
+        );
         if let Some(i) = self.axis_of(node) {
             self.axes[i].on_emcy(msg.code);
         }
@@ -380,6 +386,7 @@ impl RigCore {
             self.heard_operational[i] = false;
         }
         if let (true, Some(why)) = (self.running, lost) {
+            tracing::warn!(bus = %self.config.name, node = node.raw(), ?why, "drive lost");
             self.axes[i].on_lost(why);
         }
     }
@@ -494,6 +501,12 @@ impl RigCore {
             };
             let limit = self.lost_after_missing;
             if self.running && limit > 0 && *run >= limit && self.axes[i].lost().is_none() {
+                tracing::warn!(
+                    bus = %self.config.name,
+                    node = self.axes[i].node().raw(),
+                    missing_cycles = *run,
+                    "drive lost: no feedback"
+                );
                 self.axes[i].on_lost(Lost::NoFeedback);
             }
         }

@@ -3,9 +3,9 @@
 //! Both come from one [`NodeLayout`] list, so the host packs exactly what the drives
 //! unpack.
 //!
-//! The bus budget is physics (DESIGN §4): at 1 Mbit/s classic CAN, SYNC + 6 eight-byte
-//! TPDOs + 6 RPDOs per node does not fit 1 kHz. [`PdoLayout::Packed`] puts two axes'
-//! targets into one RPDO with dummy entries and moves the controlword and status to
+//! The bus budget is physics (docs/design.md §4): at 1 Mbit/s classic CAN, SYNC + 6
+//! eight-byte TPDOs + 6 RPDOs per node does not fit 1 kHz. [`PdoLayout::Packed`] puts two
+//! axes' targets into one RPDO with dummy entries and moves the controlword and status to
 //! event-driven PDOs, which fits a 2 ms cycle with margin. [`frame_budget`] says so in
 //! numbers a bus-load calculator takes.
 

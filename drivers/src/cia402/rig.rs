@@ -178,6 +178,12 @@ impl<B: CanBus> Cia402Rig<B> {
         }
         let done = crate::bus::send_all_past_transient(&self.bus, &frames).await;
         self.stats.send_failures += done.transient as u64;
+        if done.transient > 0 {
+            tracing::debug!(bus = %self.bus.name(), lost = done.transient, "transmit queue full: frames lost");
+        }
+        if let Err(e) = &done.result {
+            tracing::error!(bus = %self.bus.name(), "send failed: {e}");
+        }
         self.outgoing = frames;
         done.result
     }
@@ -186,9 +192,11 @@ impl<B: CanBus> Cia402Rig<B> {
     /// bus-off among those (the host's controller has left the bus). Others are counted.
     fn fatal(&mut self, e: &BusError) -> bool {
         if !e.is_transient() {
+            tracing::error!(bus = %self.bus.name(), "receive failed: {e}");
             return true;
         }
         self.stats.bus_errors += 1;
+        tracing::debug!(bus = %self.bus.name(), "bus error: {e}");
         matches!(e, BusError::ErrorFrame { error, .. } if error.is_bus_off())
     }
 

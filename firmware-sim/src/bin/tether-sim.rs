@@ -11,6 +11,10 @@
 //! Exit codes: 0 stopped by SIGINT/SIGTERM after a clean run, 1 runtime failure (the bus
 //! failed, real time fell behind), 2 bad input (arguments, rig file, missing interface,
 //! lock-step without a SYNC period).
+//!
+//! Logging: `RUST_LOG` or `-v`/`-vv`/`-vvv` on stderr (warnings only by default).
+//! `TETHER_CHECK_ARGS=1` parses the arguments, prints `arguments accepted` and exits 0
+//! without opening anything (how the docs' commands are checked as written).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -88,6 +92,9 @@ struct Cli {
     /// Real time: fail when the simulation lags the wall clock by more than this, ms.
     #[arg(long = "max-lag-ms", default_value_t = 250.0, value_name = "MS")]
     max_lag_ms: f64,
+    /// More log output on stderr: -v info, -vv debug, -vvv trace (`RUST_LOG` overrides).
+    #[arg(short, long, action = clap::ArgAction::Count)]
+    verbose: u8,
 }
 
 struct Planned {
@@ -403,6 +410,11 @@ async fn run(cli: Cli) -> Result<(), (u8, anyhow::Error)> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if std::env::var_os("TETHER_CHECK_ARGS").is_some_and(|v| v == "1") {
+        println!("arguments accepted");
+        return ExitCode::SUCCESS;
+    }
+    tether_drivers::logging::init("tether-sim", cli.verbose);
     let workers = 1
         + usize::from(cli.rigs.len() + cli.rig_files.len() > 1)
         + usize::from(cli.leader_bus.is_some() && cli.follower_bus.is_some());

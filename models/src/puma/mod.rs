@@ -1,5 +1,5 @@
 //! PUMA 560 follower: DH chains, kinematics, damped-least-squares inverse, rigid-body
-//! dynamics, the rig description and the simulated plant (paper Section III, DESIGN §3).
+//! dynamics, the rig description and the simulated plant (paper Section III, docs/design.md §3).
 //!
 //! - [`dh`]: DH rows and chains, presets [`DhChain::paper`] (Table IV) and
 //!   [`DhChain::standard`] (Armstrong–Khatib–Burdick frames), the joint map between them.

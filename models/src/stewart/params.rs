@@ -1,5 +1,5 @@
 //! The leader's rig description: serde types with units in every key, loaded from
-//! `rigs/leader.toml` (paper Tables II and III with the unit fixes of DESIGN §3).
+//! `rigs/leader.toml` (paper Tables II and III with the unit fixes of docs/design.md §3).
 
 use std::path::Path;
 

@@ -3,8 +3,8 @@
 Classic CAN: SOF, identifier, RTR/IDE/r0 (extended: SRR, IDE, 18 more id bits, RTR, r1,
 r0), DLC, data and CRC-15 are bit-stuffed (a complementary bit after five equal ones);
 then CRC delimiter, ACK slot and delimiter, 7 bits of end of frame and 3 of intermission:
-47 + 8n bits unstuffed for a standard frame (DESIGN §4). `exact_bits` builds the real bit
-stream (CRC included) and counts the stuff bits it needs; `worst_bits` is the bound
+47 + 8n bits unstuffed for a standard frame (docs/design.md §4). `exact_bits` builds the
+real bit stream (CRC included) and counts the stuff bits it needs; `worst_bits` is the bound
 ⌊(34 + 8n − 1)/4⌋ the Rust side budgets with. CAN FD frames are counted with the classic
 formulas at the nominal bitrate — an approximation, flagged in the table.
 """

@@ -137,6 +137,12 @@ impl<B: CanBus> Session<'_, B> {
                 if still_open {
                     self.abandon(i, f.ticket, f.op.addr());
                 }
+                tracing::debug!(
+                    node = self.node(i),
+                    object = %f.op.addr(),
+                    retry = f.retries + 1,
+                    "SDO timed out: sent again"
+                );
                 let stats = self.rig.stats_mut();
                 stats.sdo_retries += 1;
                 if let Some(c) = stats.sdo_retries_per_axis.get_mut(i) {
