@@ -5,13 +5,13 @@
 #
 # One process per target, one after the other (libFuzzer's default without -jobs: one
 # job, one worker), no sanitizer (the crates deny unsafe code; debug assertions and
-# overflow checks stay on). Builds into $CARGO_TARGET_DIR (default /work/target-fuzz).
+# overflow checks stay on). Builds into $CARGO_TARGET_DIR (default fuzz/target, git-ignored).
 # Logs go to fuzz/logs/<target>.log, crashes to fuzz/artifacts/<target>/.
 set -euo pipefail
 cd "$(dirname "$0")"
 N="${1:-1000000}"
 shift || true
-TARGET_DIR="${CARGO_TARGET_DIR:-/work/target-fuzz}"
+TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
 ALL=(frame sdo_server drive_firmware pdo_mapping nmt emcy heartbeat_sync
      config_sim_rig config_plant config_rig_bus sdo_client trajectory_file)
 TARGETS=("${@:-${ALL[@]}}")
