@@ -1,21 +1,84 @@
 //! A transport chosen at run time (from configuration), without `dyn`: the composition
-//! root opens one of these and hands it to code generic over [`CanBus`].
+//! root opens one of these ([`AnyBus::open`] from a [`BusSpec`]) and hands it to code
+//! generic over [`CanBus`].
 
 use socketcan::CanAnyFrame;
 
 use crate::bus::{CanBus, Received};
+use crate::clock::SharedClock;
 use crate::error::BusError;
-use crate::socketcan_bus::SocketCanBus;
+use crate::socketcan_bus::{SocketCanBus, SocketCanConfig};
+use crate::spec::BusSpec;
 use crate::stats::BusStats;
+use crate::udp_multicast::{UdpMulticastBus, UdpMulticastConfig};
 use crate::virtual_bus::VirtualEndpoint;
 
-/// Either transport.
+/// Any transport.
 #[derive(Debug)]
 pub enum AnyBus {
     /// An endpoint of the in-process bus.
     Virtual(VirtualEndpoint),
     /// A SocketCAN interface.
     SocketCan(SocketCanBus),
+    /// A UDP multicast group (python-can's `udp_multicast`).
+    UdpMulticast(UdpMulticastBus),
+}
+
+impl AnyBus {
+    /// Opens the bus `spec` names, with each transport's defaults (no own echo, every
+    /// frame, the monotonic clock). Inside a tokio runtime with I/O enabled.
+    pub fn open(spec: &BusSpec) -> Result<AnyBus, BusError> {
+        match spec {
+            BusSpec::SocketCan { interface } => SocketCanBus::open(interface).map(AnyBus::from),
+            BusSpec::UdpMulticast(u) => {
+                let mut c = UdpMulticastConfig::new(u.group);
+                c.interface = u.interface.clone();
+                c.hop_limit = u.hop_limit;
+                UdpMulticastBus::open_with(c).map(AnyBus::from)
+            }
+        }
+    }
+
+    /// Like [`AnyBus::open`], with receive times mapped onto `clock`.
+    pub fn open_with_clock(spec: &BusSpec, clock: SharedClock) -> Result<AnyBus, BusError> {
+        match spec {
+            BusSpec::SocketCan { interface } => SocketCanBus::open_with(
+                interface,
+                SocketCanConfig {
+                    clock,
+                    ..SocketCanConfig::default()
+                },
+            )
+            .map(AnyBus::from),
+            BusSpec::UdpMulticast(u) => {
+                let mut c = UdpMulticastConfig::new(u.group);
+                c.interface = u.interface.clone();
+                c.hop_limit = u.hop_limit;
+                c.clock = clock;
+                UdpMulticastBus::open_with(c).map(AnyBus::from)
+            }
+        }
+    }
+
+    /// Whether a failure to open is the caller's to fix (a missing interface, no kernel
+    /// CAN, an interface down, no multicast route, a group that cannot be joined): bad
+    /// input rather than a runtime failure.
+    pub fn is_setup_error(e: &BusError) -> bool {
+        matches!(
+            e,
+            BusError::NoSuchInterface { .. }
+                | BusError::NoKernelCan { .. }
+                | BusError::InterfaceDown { .. }
+                | BusError::NoMulticastRoute { .. }
+                | BusError::GroupNotJoinable { .. }
+        )
+    }
+}
+
+impl From<UdpMulticastBus> for AnyBus {
+    fn from(b: UdpMulticastBus) -> Self {
+        AnyBus::UdpMulticast(b)
+    }
 }
 
 impl From<VirtualEndpoint> for AnyBus {
@@ -35,6 +98,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.send(frame).await,
             AnyBus::SocketCan(b) => b.send(frame).await,
+            AnyBus::UdpMulticast(b) => b.send(frame).await,
         }
     }
 
@@ -42,6 +106,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.send_all(frames).await,
             AnyBus::SocketCan(b) => b.send_all(frames).await,
+            AnyBus::UdpMulticast(b) => b.send_all(frames).await,
         }
     }
 
@@ -49,6 +114,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.try_send(frame),
             AnyBus::SocketCan(b) => b.try_send(frame),
+            AnyBus::UdpMulticast(b) => b.try_send(frame),
         }
     }
 
@@ -56,6 +122,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.recv().await,
             AnyBus::SocketCan(b) => b.recv().await,
+            AnyBus::UdpMulticast(b) => b.recv().await,
         }
     }
 
@@ -63,6 +130,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.try_recv(),
             AnyBus::SocketCan(b) => b.try_recv(),
+            AnyBus::UdpMulticast(b) => b.try_recv(),
         }
     }
 
@@ -70,6 +138,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.stats(),
             AnyBus::SocketCan(b) => b.stats(),
+            AnyBus::UdpMulticast(b) => b.stats(),
         }
     }
 
@@ -77,6 +146,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.name(),
             AnyBus::SocketCan(b) => b.name(),
+            AnyBus::UdpMulticast(b) => b.name(),
         }
     }
 
@@ -84,6 +154,7 @@ impl CanBus for AnyBus {
         match self {
             AnyBus::Virtual(b) => b.supports_fd(),
             AnyBus::SocketCan(b) => b.supports_fd(),
+            AnyBus::UdpMulticast(b) => b.supports_fd(),
         }
     }
 }

@@ -91,7 +91,7 @@ pub enum BusError {
         timestamp: Instant,
     },
 
-    /// `SocketCanBus::open` was called outside a tokio runtime with I/O enabled.
+    /// A transport was opened outside a tokio runtime with I/O enabled.
     #[error(
         "opening `{interface}` needs a tokio runtime with I/O enabled; call it from inside \
          `#[tokio::main]` or a runtime built with `enable_io()`"
@@ -99,6 +99,38 @@ pub enum BusError {
     NoRuntime {
         /// Interface name.
         interface: String,
+    },
+
+    /// A UDP multicast bus found no route to its group: joining it or sending to it failed
+    /// (`ENODEV`, `ENETUNREACH`).
+    #[error(
+        "no multicast route for group {group} on `{bus}` ({source}); on one machine route \
+         multicast over loopback with `sudo ip link set lo multicast on && sudo ip route add \
+         224.0.0.0/4 dev lo` (tests do that in a network namespace of their own), or name the \
+         interface that reaches the other machines: `udp-multicast:GROUP:PORT@eth0`, \
+         `interface = \"eth0\"` in a configuration"
+    )]
+    NoMulticastRoute {
+        /// The bus (`udp-multicast:239.74.163.2:43113`).
+        bus: String,
+        /// The multicast group.
+        group: std::net::IpAddr,
+        /// The operating system's answer.
+        source: io::Error,
+    },
+
+    /// A UDP multicast bus could not join its group (or bind its port) for a reason other
+    /// than a missing route.
+    #[error("cannot join multicast group {group} on `{bus}` ({source}); {hint}")]
+    GroupNotJoinable {
+        /// The bus.
+        bus: String,
+        /// The multicast group.
+        group: std::net::IpAddr,
+        /// What to do about it.
+        hint: String,
+        /// The operating system's answer.
+        source: io::Error,
     },
 
     /// Any other operating-system error.

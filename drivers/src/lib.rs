@@ -12,7 +12,10 @@
 //!   injection, injected error frames.
 //! - [`SocketCanBus`]: a SocketCAN interface (`can0`, `vcan0`), classic and FD frames,
 //!   kernel receive timestamps, id filters, error frames as typed errors.
-//! - [`AnyBus`]: one or the other, chosen by configuration.
+//! - [`UdpMulticastBus`]: python-can's `udp_multicast` interface, wire-compatible both
+//!   ways: a virtual bus across processes and machines without kernel CAN.
+//! - [`AnyBus`]: any of them, chosen by configuration; [`BusSpec`] names one in a string
+//!   (`vcan0`, `udp-multicast:239.74.163.2:43113`).
 //! - [`stats`]: frames and worst-case bits per transport, and the bus load they make.
 //!
 //! Frames are `socketcan::CanAnyFrame` (re-exported as [`socketcan`]), which implements
@@ -29,7 +32,9 @@ pub mod error;
 pub mod logging;
 pub mod probe;
 pub mod socketcan_bus;
+pub mod spec;
 pub mod stats;
+pub mod udp_multicast;
 pub mod virtual_bus;
 
 pub use any_bus::AnyBus;
@@ -39,5 +44,7 @@ pub use error::BusError;
 pub use socketcan;
 pub use socketcan::CanAnyFrame;
 pub use socketcan_bus::{SocketCanBus, SocketCanConfig};
+pub use spec::{BusSpec, BusSpecError, UdpMulticastSpec};
 pub use stats::{bus_load, frame_bits, BitCount, Bitrate, BusStats, StatsRecorder};
+pub use udp_multicast::{UdpMulticastBus, UdpMulticastConfig};
 pub use virtual_bus::{EndpointConfig, Loss, VirtualBus, VirtualBusBuilder, VirtualEndpoint};

@@ -172,6 +172,9 @@ pub struct BusStats {
     pub rx_overflows: u64,
     /// Frames dropped on purpose by fault injection (the in-process bus's loss setting).
     pub injected_drops: u64,
+    /// Received datagrams that were no frame and were skipped (UDP multicast: not
+    /// python-can's msgpack map, or a message it would refuse).
+    pub rx_malformed: u64,
 }
 
 impl BusStats {
@@ -188,6 +191,7 @@ impl BusStats {
             tx_failures: self.tx_failures.saturating_sub(earlier.tx_failures),
             rx_overflows: self.rx_overflows.saturating_sub(earlier.rx_overflows),
             injected_drops: self.injected_drops.saturating_sub(earlier.injected_drops),
+            rx_malformed: self.rx_malformed.saturating_sub(earlier.rx_malformed),
         }
     }
 
@@ -221,6 +225,7 @@ pub struct StatsRecorder {
     tx_failures: AtomicU64,
     rx_overflows: AtomicU64,
     injected_drops: AtomicU64,
+    rx_malformed: AtomicU64,
 }
 
 fn bump(c: &AtomicU64, n: u64) {
@@ -273,6 +278,16 @@ impl StatsRecorder {
         bump(&self.rx_overflows, 1);
     }
 
+    /// `n` frames were lost to a full receive queue (a kernel counter's increase).
+    pub fn record_rx_overflows(&self, n: u64) {
+        bump(&self.rx_overflows, n);
+    }
+
+    /// A received datagram or frame could not be decoded and was skipped.
+    pub fn record_rx_malformed(&self) {
+        bump(&self.rx_malformed, 1);
+    }
+
     /// A frame was dropped by fault injection.
     pub fn record_injected_drop(&self) {
         bump(&self.injected_drops, 1);
@@ -301,6 +316,7 @@ impl StatsRecorder {
             tx_failures: read(&self.tx_failures),
             rx_overflows: read(&self.rx_overflows),
             injected_drops: read(&self.injected_drops),
+            rx_malformed: read(&self.rx_malformed),
         }
     }
 }
