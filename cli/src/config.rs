@@ -33,6 +33,71 @@ pub enum Transport {
         /// Interface name, e.g. `can0`, `vcan0`.
         interface: String,
     },
+    /// python-can's `udp_multicast` bus: a multicast group with `tether-sim` (or python-can
+    /// tools) on the other end, no kernel CAN needed.
+    UdpMulticast {
+        /// Multicast group (default python-can's 239.74.163.2; IPv6 groups too).
+        #[serde(default = "default_udp_group")]
+        group: std::net::IpAddr,
+        /// UDP port (default 43113). Two rigs on one group need two ports.
+        #[serde(default = "default_udp_port")]
+        port: u16,
+        /// Interface to join on and send through (default: the routing table decides).
+        #[serde(default)]
+        interface: Option<String>,
+        /// TTL / hop limit of sent datagrams (python-can's `hop_limit`, default 1: the
+        /// local network only).
+        #[serde(default = "default_hop_limit")]
+        hop_limit: u32,
+    },
+}
+
+fn default_udp_group() -> std::net::IpAddr {
+    std::net::IpAddr::V4(tether_drivers::udp_multicast::DEFAULT_GROUP_V4)
+}
+
+fn default_udp_port() -> u16 {
+    tether_drivers::udp_multicast::DEFAULT_PORT
+}
+
+fn default_hop_limit() -> u32 {
+    tether_drivers::udp_multicast::DEFAULT_HOP_LIMIT
+}
+
+impl Transport {
+    /// The bus this transport names, checked (a unicast group, port 0, a bad interface
+    /// name); `Ok(None)` for the in-process bus. Errors say what is wrong, without the key.
+    pub fn bus_spec(&self) -> Result<Option<tether_drivers::BusSpec>, String> {
+        use tether_drivers::{BusSpec, UdpMulticastSpec};
+        match self {
+            Transport::InProcess => Ok(None),
+            Transport::Socketcan { interface } => match BusSpec::parse(interface) {
+                Ok(spec @ BusSpec::SocketCan { .. }) => Ok(Some(spec)),
+                Ok(_) => Err(format!(
+                    "`{interface}` is not a SocketCAN interface: write {{ kind = \"udp-multicast\", group = \"239.74.163.2\", port = 43113 }} for UDP multicast"
+                )),
+                Err(e) => Err(e.to_string()),
+            },
+            Transport::UdpMulticast {
+                group,
+                port,
+                interface,
+                hop_limit,
+            } => {
+                let mut spec = UdpMulticastSpec::new(*group, *port).map_err(|e| e.to_string())?;
+                if let Some(i) = interface {
+                    // The interface's name rules are the spec's: check them through it.
+                    BusSpec::parse(i)
+                        .ok()
+                        .filter(|s| matches!(s, BusSpec::SocketCan { .. }))
+                        .ok_or_else(|| format!("`{i}` is not an interface name"))?;
+                    spec.interface = Some(i.clone());
+                }
+                spec.hop_limit = *hop_limit;
+                Ok(Some(BusSpec::UdpMulticast(spec)))
+            }
+        }
+    }
 }
 
 /// Pacing as written in the file.
@@ -234,6 +299,9 @@ impl RunConfig {
                     &format!("{rig}.max_step"),
                     format!("a step > 0, found {}", s.max_step),
                 ));
+            }
+            if let Err(e) = s.transport.bus_spec() {
+                return Err(bad(&format!("{rig}.transport"), e));
             }
             if !(s.bitrate_bit_s.is_finite() && s.bitrate_bit_s >= 10e3) {
                 return Err(bad(
@@ -480,13 +548,78 @@ mod tests {
 
     #[test]
     fn the_shipped_configs_name_the_simulated_drive_profile() {
-        for f in ["demo.toml", "vcan.toml", "hil-realtime.toml"] {
+        for f in [
+            "demo.toml",
+            "vcan.toml",
+            "hil-realtime.toml",
+            "udp-multicast.toml",
+        ] {
             let c = RunConfig::load(&root().join("config").join(f)).unwrap();
             for s in [&c.leader, &c.follower] {
                 let p = s.drive_profile.as_ref().expect("a profile");
                 assert_eq!(p.name, "tether-sim", "{f}");
             }
         }
+    }
+
+    #[test]
+    fn a_udp_multicast_transport_takes_python_cans_defaults_and_is_checked() {
+        use tether_drivers::BusSpec;
+        let c = RunConfig::load(&root().join("config/udp-multicast.toml")).unwrap();
+        let spec = |t: &Transport| match t.bus_spec().unwrap() {
+            Some(BusSpec::UdpMulticast(u)) => u,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(
+            spec(&c.leader.transport).group,
+            "239.74.163.2:43113".parse().unwrap()
+        );
+        assert_eq!(spec(&c.follower.transport).group.port(), 43114);
+        let vcan = std::fs::read_to_string(root().join("config/vcan.toml")).unwrap();
+        let origin = root().join("config/mine.toml");
+        let with = |t: &str| {
+            vcan.replacen(
+                "transport = { kind = \"socketcan\", interface = \"vcan0\" }",
+                &format!("transport = {t}"),
+                1,
+            )
+        };
+        let c = RunConfig::parse(&with("{ kind = \"udp-multicast\" }"), &origin).unwrap();
+        let u = spec(&c.leader.transport);
+        assert_eq!(u, tether_drivers::UdpMulticastSpec::default());
+        let c = RunConfig::parse(
+            &with("{ kind = \"udp-multicast\", group = \"ff15::1\", port = 5, interface = \"eth0\", hop_limit = 2 }"),
+            &origin,
+        )
+        .unwrap();
+        let u = spec(&c.leader.transport);
+        assert_eq!(u.group, "[ff15::1]:5".parse().unwrap());
+        assert_eq!((u.interface.as_deref(), u.hop_limit), (Some("eth0"), 2));
+        for (t, says) in [
+            (
+                "{ kind = \"udp-multicast\", group = \"10.1.2.3\" }",
+                "not a multicast group",
+            ),
+            ("{ kind = \"udp-multicast\", port = 0 }", "port 0"),
+            (
+                "{ kind = \"udp-multicast\", interface = \"a b\" }",
+                "not an interface name",
+            ),
+            (
+                "{ kind = \"socketcan\", interface = \"udp-multicast\" }",
+                "kind = \"udp-multicast\"",
+            ),
+        ] {
+            let e = RunConfig::parse(&with(t), &origin).unwrap_err().to_string();
+            assert!(
+                e.contains("key `leader.transport`") && e.contains(says),
+                "{t}: {e}"
+            );
+        }
+        let e = RunConfig::parse(&with("{ kind = \"udp-multicast\", ttl = 1 }"), &origin)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ttl"), "{e}");
     }
 
     #[test]

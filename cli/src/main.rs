@@ -72,10 +72,11 @@ enum Command {
         #[arg(long, hide = true)]
         inject_panic: Option<workers::PanicAt>,
     },
-    /// The same experiment against real or vcan buses (`tether-sim` or real drives on the
-    /// other end).
+    /// The same experiment against real, vcan or UDP multicast buses (`tether-sim` or real
+    /// drives on the other end).
     Run {
-        /// Run configuration whose rigs use `transport = { kind = "socketcan", … }`.
+        /// Run configuration whose rigs use `transport = { kind = "socketcan", … }` or
+        /// `{ kind = "udp-multicast", group = "239.74.163.2", port = 43113 }`.
         #[arg(long)]
         config: PathBuf,
         /// Output folder (overrides the configuration's `run.output_dir`).
@@ -90,8 +91,9 @@ enum Command {
     },
     /// Nodes on a bus: identity, NMT state, CiA 402 state (reads only).
     Scan {
-        /// SocketCAN interface (can0, vcan0).
-        #[arg(long)]
+        /// The bus: a SocketCAN interface (can0, vcan0) or a UDP multicast group
+        /// (`udp-multicast`, `udp-multicast:239.74.163.2:43113`, python-can's udp_multicast).
+        #[arg(long, value_parser = tools::parse_bus, long_help = tools::BUS_HELP)]
         bus: String,
         /// Node ids to ask, e.g. `1-6,10`.
         #[arg(long, default_value = "1-127", value_parser = tools::parse_node_list)]
@@ -108,8 +110,9 @@ enum Command {
     },
     /// One CiA 402 drive: status, enable, disable, fault-reset, jog.
     Drive {
-        /// SocketCAN interface.
-        #[arg(long)]
+        /// The bus: a SocketCAN interface (can0, vcan0) or a UDP multicast group
+        /// (`udp-multicast`, `udp-multicast:239.74.163.2:43113`, python-can's udp_multicast).
+        #[arg(long, value_parser = tools::parse_bus, long_help = tools::BUS_HELP)]
         bus: String,
         /// Node id of the drive.
         #[arg(value_parser = tools::parse_node)]
@@ -126,8 +129,9 @@ enum Command {
     },
     /// Read or write one object over SDO.
     Sdo {
-        /// SocketCAN interface.
-        #[arg(long)]
+        /// The bus: a SocketCAN interface (can0, vcan0) or a UDP multicast group
+        /// (`udp-multicast`, `udp-multicast:239.74.163.2:43113`, python-can's udp_multicast).
+        #[arg(long, value_parser = tools::parse_bus, long_help = tools::BUS_HELP)]
         bus: String,
         /// Node id.
         #[arg(value_parser = tools::parse_node)]

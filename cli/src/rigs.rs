@@ -7,7 +7,9 @@ use std::sync::Arc;
 use anyhow::{anyhow, Context as _};
 use serde::Serialize;
 use tether_drivers::cia402::{bring_up, RigBusConfig};
-use tether_drivers::{CanBus, ManualClock, SharedClock, SocketCanBus, VirtualBus, VirtualEndpoint};
+use tether_drivers::{
+    AnyBus, BusSpec, CanBus, ManualClock, SharedClock, VirtualBus, VirtualEndpoint,
+};
 use tether_firmware_sim::sim::config::{BuiltRig, PlantDesc, SimRigConfig};
 use tether_hal::axis::AxisKind;
 use tether_hal::Instant;
@@ -611,8 +613,9 @@ fn print_summary(report: &ExperimentReport, sims: &[(String, SimFigures)], out: 
     );
 }
 
-/// `tether run`: the experiment over SocketCAN. It writes what `demo` writes, in the same
-/// layout; its bus logs hold the host's view of each bus (what it sent and received).
+/// `tether run`: the experiment over SocketCAN or UDP multicast. It writes what `demo`
+/// writes, in the same layout; its bus logs hold the host's view of each bus (what it sent
+/// and received).
 pub async fn run(
     path: &Path,
     out: Option<PathBuf>,
@@ -620,31 +623,43 @@ pub async fn run(
     stop: Arc<AtomicBool>,
 ) -> Result<(), Failure> {
     let cfg = RunConfig::load(path).map_err(|e| Failure::BadInput(e.into()))?;
-    let iface = |rig: &str, t: &Transport| {
-        match t {
-        Transport::Socketcan { interface } => Ok(interface.clone()),
-        Transport::InProcess => Err(Failure::BadInput(anyhow!(
-            "{}: key `{rig}.transport`: `run` talks SocketCAN ({{ kind = \"socketcan\", interface = \"vcan0\" }}); use `tether demo` for the in-process simulator",
-            path.display()
-        ))),
-    }
+    let spec = |rig: &str, t: &Transport| -> Result<BusSpec, Failure> {
+        match t.bus_spec() {
+            Ok(Some(spec)) => Ok(spec),
+            Ok(None) => Err(Failure::BadInput(anyhow!(
+                "{}: key `{rig}.transport`: `run` talks to buses across processes ({{ kind = \"socketcan\", interface = \"vcan0\" }} or {{ kind = \"udp-multicast\", group = \"239.74.163.2\", port = 43113 }}); use `tether demo` for the in-process simulator",
+                path.display()
+            ))),
+            Err(e) => Err(Failure::BadInput(anyhow!(
+                "{}: key `{rig}.transport`: {e}",
+                path.display()
+            ))),
+        }
     };
-    let (li, fi) = (
-        iface("leader", &cfg.leader.transport)?,
-        iface("follower", &cfg.follower.transport)?,
+    let (ls, fs) = (
+        spec("leader", &cfg.leader.transport)?,
+        spec("follower", &cfg.follower.transport)?,
     );
     let rigs = load_rigs(&cfg).map_err(Failure::BadInput)?;
     let (leader_cfg, follower_cfg) = configs_for(&cfg, &rigs);
     check_configs(&rigs, &leader_cfg, &follower_cfg).map_err(Failure::BadInput)?;
     let budget = budgets_or_refuse(&cfg, (&leader_cfg, &follower_cfg))?;
-    let lsock = SocketCanBus::open(&li).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
-    let fsock = SocketCanBus::open(&fi).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+    // Nothing has started yet: a bus that cannot be opened is bad input, its message the fix.
+    let lsock = AnyBus::open(&ls).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+    let fsock = AnyBus::open(&fs).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+    if ls == fs {
+        return Err(Failure::BadInput(anyhow!(
+            "{}: both rigs' transports name {ls}: give each rig its own bus (for udp-multicast another port will do)",
+            path.display()
+        )));
+    }
     let out = out_dir(&cfg, out).map_err(Failure::BadInput)?;
     let clock: SharedClock = Arc::new(tether_drivers::MonotonicClock);
     let logged = |bus, file: &str, iface: &str| {
         LoggedBus::new(bus, &out.join(file), iface, clock.clone())
             .map_err(|e| Failure::Run(anyhow!("{e}")))
     };
+    let (li, fi) = (lsock.name().to_owned(), fsock.name().to_owned());
     let lbus = logged(lsock, "bus-leader.log", &li)?;
     let fbus = logged(fsock, "bus-follower.log", &fi)?;
     let host = host_part(
@@ -672,7 +687,7 @@ pub async fn run(
     let (mut summary, report) = conclude(host, errors);
     summary.bus_logs = logs;
     if let Some(report) = report {
-        let bus_fig = |name: &str, bus: &LoggedBus<SocketCanBus>, log: RecordStats| {
+        let bus_fig = |name: &str, bus: &LoggedBus<AnyBus>, log: RecordStats| {
             // The host's socket sees every frame on the bus: its own sends and the rest.
             let s = bus.stats();
             BusFigures {

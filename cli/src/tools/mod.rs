@@ -18,14 +18,29 @@ use tether_canopen::cia402::State402;
 use tether_canopen::nmt::NmtState;
 use tether_canopen::NodeId;
 use tether_drivers::probe::Probe;
-use tether_drivers::{MonotonicClock, SharedClock, SocketCanBus};
+use tether_drivers::{AnyBus, BusSpec, MonotonicClock, SharedClock};
 
 use crate::Failure;
 
-/// Open a SocketCAN interface for a tool (a missing interface is bad input: it names the fix).
-pub fn open_probe(interface: &str, sdo_timeout: Duration) -> Result<Probe<SocketCanBus>, Failure> {
+/// Help text of every `--bus`.
+pub const BUS_HELP: &str =
+    "The bus: a SocketCAN interface (can0, vcan0), or python-can's udp_multicast \
+    group: `udp-multicast` (239.74.163.2:43113), `udp-multicast:GROUP:PORT`, \
+    `udp-multicast:[IPV6]:PORT`, each with an optional `@IFACE`";
+
+/// A `--bus` value checked as the command line is parsed (kept as written, for the tables).
+pub fn parse_bus(s: &str) -> Result<String, String> {
+    BusSpec::parse(s)
+        .map(|_| s.to_owned())
+        .map_err(|e| e.to_string())
+}
+
+/// Open the bus a tool was given: a SocketCAN interface or a UDP multicast group. A bus
+/// that cannot be opened is bad input: the message names the fix.
+pub fn open_probe(bus: &str, sdo_timeout: Duration) -> Result<Probe<AnyBus>, Failure> {
     let clock: SharedClock = Arc::new(MonotonicClock);
-    let bus = SocketCanBus::open(interface).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+    let spec = BusSpec::parse(bus).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+    let bus = AnyBus::open(&spec).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
     Ok(Probe::new(bus, clock, sdo_timeout))
 }
 

@@ -1,11 +1,13 @@
 //! `tether-sim`: the simulated hardware process. Six CiA 402 drive firmwares on a plant
-//! model per rig, on a SocketCAN interface (vcan or real), in lock-step or real time.
+//! model per rig, on a SocketCAN interface (vcan or real) or a UDP multicast group
+//! (python-can's `udp_multicast`), in lock-step or real time.
 //!
 //! ```text
 //! tether-sim --rig leader --bus vcan0
 //! tether-sim --leader-bus vcan0 --follower-bus vcan1 --mode real-time
 //! tether-sim --rig leader=vcan0 --rig follower=vcan1 --silent-node follower:3@2.5
 //! tether-sim --rig-file my-leader-sim.toml --bus can0 --mode real-time
+//! tether-sim --leader-bus udp-multicast:239.74.163.2:43113 --follower-bus udp-multicast:239.74.163.2:43114
 //! ```
 //!
 //! Exit codes: 0 stopped by SIGINT/SIGTERM after a clean run, 1 runtime failure (the bus
@@ -21,7 +23,7 @@ use std::process::ExitCode;
 
 use anyhow::{anyhow, bail, Context};
 use clap::Parser;
-use tether_drivers::{BusError, CanBus, SocketCanBus};
+use tether_drivers::{AnyBus, BusSpec, CanBus};
 use tether_firmware_sim::sim::config::{
     BuiltRig, FaultPlan, RigKind, SimRigConfig, TimedNode, DEFAULT_DROP_SEED,
 };
@@ -38,6 +40,11 @@ Examples:
   tether-sim --rig leader --bus vcan0
   tether-sim --leader-bus vcan0 --follower-bus vcan1 --mode real-time
   tether-sim --rig leader=vcan0 --silent-node 3@2.5 --drop-rate 0.01
+  tether-sim --leader-bus udp-multicast:239.74.163.2:43113 --follower-bus udp-multicast:239.74.163.2:43114
+
+A BUS is a SocketCAN interface (vcan0, can0) or python-can's udp_multicast group:
+udp-multicast (239.74.163.2:43113), udp-multicast:GROUP:PORT, udp-multicast:[IPV6]:PORT,
+each with an optional @IFACE. Two rigs need two buses (another port will do).
 
 Fault flags take ID[@T] (T: seconds of simulated time, default 0); with two rigs, prefix
 the rig (follower:3@2.5) or the fault applies to both.
@@ -51,14 +58,14 @@ struct Cli {
     /// Repeatable.
     #[arg(long = "rig", value_name = "NAME[=BUS]")]
     rigs: Vec<String>,
-    /// CAN interface of the one rig given without `=BUS`.
-    #[arg(long, value_name = "IFACE")]
+    /// Bus of the one rig given without `=BUS`: a SocketCAN interface or `udp-multicast[:GROUP:PORT]`.
+    #[arg(long, value_name = "BUS")]
     bus: Option<String>,
-    /// Run the leader on this interface.
-    #[arg(long, value_name = "IFACE")]
+    /// Run the leader on this bus.
+    #[arg(long, value_name = "BUS")]
     leader_bus: Option<String>,
-    /// Run the follower on this interface.
-    #[arg(long, value_name = "IFACE")]
+    /// Run the follower on this bus.
+    #[arg(long, value_name = "BUS")]
     follower_bus: Option<String>,
     /// A sim rig description replacing the built-in one of the kind it names (its `rig`
     /// key). Repeatable; alone it also selects that rig.
@@ -99,7 +106,7 @@ struct Cli {
 
 struct Planned {
     kind: RigKind,
-    bus: String,
+    bus: BusSpec,
     config: SimRigConfig,
 }
 
@@ -181,16 +188,25 @@ fn plan(cli: &Cli) -> anyhow::Result<Vec<Planned>> {
             (Some(b), _) => b,
             (None, Some(b)) if unbused == 1 => b.clone(),
             (None, Some(_)) => {
-                bail!("--bus names one interface but several rigs lack one: use --rig NAME=BUS")
+                bail!("--bus names one bus but several rigs lack one: use --rig NAME=BUS")
             }
             (None, None) => bail!(
-                "no bus for the {} rig: give --bus IFACE or --rig {}=IFACE",
+                "no bus for the {} rig: give --bus BUS or --rig {}=BUS",
                 kind.name(),
                 kind.name()
             ),
         };
         if bus.is_empty() {
-            bail!("empty interface name for the {} rig", kind.name());
+            bail!("empty bus name for the {} rig", kind.name());
+        }
+        let bus = BusSpec::parse(&bus).with_context(|| format!("the {} rig", kind.name()))?;
+        if let Some(other) = out.iter().find(|p| p.bus == bus) {
+            bail!(
+                "the {} and {} rigs are both on {bus}: give each rig its own bus (for \
+                 udp-multicast another port will do, e.g. udp-multicast:239.74.163.2:43114)",
+                other.kind.name(),
+                kind.name()
+            );
         }
         let config = match files.iter().position(|f| f.kind() == kind) {
             Some(i) => files.remove(i),
@@ -274,7 +290,7 @@ fn summary(kind: RigKind, r: &SimReport, mode: Mode) -> String {
 async fn serve<P: Plant>(
     kind: RigKind,
     mut rig: SimRig<P>,
-    bus: SocketCanBus,
+    bus: AnyBus,
     mut opts: RunOptions,
     mut stop: watch::Receiver<bool>,
 ) -> (SimReport, Result<(), SimError>) {
@@ -335,13 +351,8 @@ async fn run(cli: Cli) -> Result<(), (u8, anyhow::Error)> {
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut tasks = Vec::new();
     for p in planned {
-        let bus = SocketCanBus::open(&p.bus).map_err(|e| {
-            let code = match e {
-                BusError::NoSuchInterface { .. }
-                | BusError::NoKernelCan { .. }
-                | BusError::InterfaceDown { .. } => 2,
-                _ => 1,
-            };
+        let bus = AnyBus::open(&p.bus).map_err(|e| {
+            let code = if AnyBus::is_setup_error(&e) { 2 } else { 1 };
             (
                 code,
                 anyhow!(e).context(format!("the {} rig", p.kind.name())),
