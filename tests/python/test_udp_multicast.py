@@ -10,7 +10,8 @@ implementation nobody here wrote), not against our reading of its code:
 - `tether scan --bus udp-multicast` finds the six simulated drives; without a multicast
   route it says how to add one;
 - the lock-step HIL across processes (`tether-sim` + `tether run --config
-  config/udp-multicast.toml`) tracks exactly as the in-process demo does.
+  config/udp-multicast.toml`) tracks exactly as the in-process demo does, and
+  `tether-monitor -i udp_multicast` watches the leader's axes live through it.
 
 Every test runs inside a network namespace it makes itself (netns.py: loopback only, with
 multicast on and a route for 224.0.0.0/4), never on the machine's interfaces; without root
@@ -23,6 +24,7 @@ target/release, else target/debug; the peer is the tether-drivers example
 import json
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -299,13 +301,26 @@ def test_lockstep_hil_across_processes_equals_the_in_process_demo(tmp_path):
     assert r.returncode == 0, r.stderr
     expected = json.loads((ref / "metrics.json").read_text())["experiment"]
     out = tmp_path / "out"
+    snap, monitor_log = tmp_path / "monitor.json", tmp_path / "monitor.txt"
     with netns.inside():
+        with open(monitor_log, "w") as f:
+            monitor = subprocess.Popen(
+                [sys.executable, "-m", "tether_monitor", "--dbc",
+                 ROOT / "docs" / "dbc" / "leader.dbc", "-i", "udp_multicast", "--channel",
+                 GROUP, "--port", "43113", "--once", "--json", snap],
+                stdout=f, stderr=subprocess.STDOUT,
+                env=dict(os.environ, PYTHONPATH=str(ROOT / "tools" / "tether-monitor")))
         sim_log = tmp_path / "sim.txt"
         sim = start_sim(["--leader-bus", f"udp-multicast:{GROUP}:43113",
                          "--follower-bus", f"udp-multicast:{GROUP}:43114",
                          "--mode", "lock-step"], sim_log)
         try:
             wait_ready(sim_log, sim, 2)
+            deadline = time.monotonic() + 60
+            while "listening on" not in monitor_log.read_text():
+                assert monitor.poll() is None, monitor_log.read_text()
+                assert time.monotonic() < deadline, "tether-monitor did not start listening"
+                time.sleep(0.05)
             t = time.monotonic()
             run = subprocess.run([binary("tether"), "run", "--config",
                                   ROOT / "config/udp-multicast.toml", "--out", out, "--quiet"],
@@ -313,6 +328,7 @@ def test_lockstep_hil_across_processes_equals_the_in_process_demo(tmp_path):
             secs = time.monotonic() - t
         finally:
             code = stop(sim)
+            monitor_code = stop(monitor, signal.SIGINT)  # Ctrl-C: it prints and writes --json
     assert run.returncode == 0, run.stderr
     assert code == 0, sim_log.read_text()
     metrics = json.loads((out / "metrics.json").read_text())
@@ -324,6 +340,14 @@ def test_lockstep_hil_across_processes_equals_the_in_process_demo(tmp_path):
         for ga, ea in zip(g["tracking"]["axes"], e["tracking"]["axes"]):
             assert abs(ga["rms_error_percent_of_peak"] - ea["rms_error_percent_of_peak"]) \
                 <= 1e-6, (g["damping"], ga, ea)
+    # tether-monitor (python-can's udp_multicast underneath) saw the leader's drives live.
+    assert monitor_code == 0, monitor_log.read_text()
+    seen = json.loads(snap.read_text())
+    assert seen["unknown_frames"] == 0 and seen["undecodable_frames"] == 0, seen
+    for a in seen["axes"]:
+        assert a["heartbeats"] > 0 and a["nmt"] == "Operational", a
+        assert a["pdos"] > 100 and "Operation enabled" in a["states_seen"], a
     frames = {b["rig"]: b["frames"] for b in metrics["buses"]}
-    log(f"lock-step HIL over udp-multicast in {secs:.1f} s: frames {frames}; "
+    log(f"lock-step HIL over udp-multicast in {secs:.1f} s: frames {frames} (tether-monitor "
+        f"read {seen['frames']} of the leader's); "
         + "; ".join(line for line in sim_log.read_text().splitlines() if "summary" in line))

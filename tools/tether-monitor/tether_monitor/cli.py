@@ -1,6 +1,7 @@
 """`tether-monitor`: the command line.
 
     tether-monitor --rig leader --interface socketcan --channel vcan0
+    tether-monitor --rig follower -i udp_multicast --channel 239.74.163.2 --port 43114
     tether-monitor --dbc docs/dbc/leader.dbc --log out/demo/bus-leader.log --plot leader.png
 
 On a terminal the table is redrawn in place every --refresh seconds; with --once, or when
@@ -36,7 +37,10 @@ def parser():
                                    "-f x.log, tether demo's bus-*.log)")
     src.add_argument("--channel", help="a live bus channel (vcan0, can0)")
     p.add_argument("--interface", "-i", default="socketcan",
-                   help="python-can interface for --channel (default socketcan)")
+                   help="python-can interface for --channel (default socketcan; "
+                        "udp_multicast with a multicast group as --channel)")
+    p.add_argument("--port", type=int,
+                   help="UDP port of -i udp_multicast (python-can's default 43113)")
     p.add_argument("--bitrate", type=float,
                    help="bit/s for the bus load (default: the DBC's Baudrate, else 1000000)")
     p.add_argument("--window", type=float, default=1.0, help="bus-load window, s (default 1)")
@@ -66,7 +70,10 @@ def main(argv=None):
         frames = from_log(args.log, realtime=args.realtime, speed=args.speed)
     else:
         source = f"{args.interface} {args.channel}"
+        if args.port is not None:
+            source += f" port {args.port}"
         frames = from_bus(args.interface, args.channel, args.duration, args.bitrate,
+                          port=args.port,
                           announce=lambda: print(f"tether-monitor: listening on {source} "
                                                  "(Ctrl-C to stop)", file=sys.stderr, flush=True))
     live = sys.stdout.isatty() and not args.once

@@ -19,13 +19,15 @@ def from_log(path, realtime=False, speed=1.0):
         yield msg
 
 
-def from_bus(interface, channel, duration_s=None, bitrate=None, announce=None):
+def from_bus(interface, channel, duration_s=None, bitrate=None, announce=None, port=None):
     """Messages from a live bus until `duration_s` of wall clock (forever if None);
     yields None every 0.1 s of silence so the caller can refresh its display. `announce` is
-    called once the bus is open."""
+    called once the bus is open. `port`: the UDP port of a udp_multicast bus."""
     kwargs = {"interface": interface, "channel": channel}
-    if bitrate and interface not in ("socketcan", "virtual"):
+    if bitrate and interface not in ("socketcan", "virtual", "udp_multicast"):
         kwargs["bitrate"] = int(bitrate)  # SocketCAN's bitrate is set with `ip link`
+    if port is not None:
+        kwargs["port"] = port
     end = None if duration_s is None else time.monotonic() + duration_s
     with can.Bus(**kwargs) as bus:
         if announce:
