@@ -9,11 +9,12 @@
 # passed / failed / skipped counts and time, and a closing `N passed, N failed, N skipped`.
 # Exit status 0 only when every tier passed.
 #
-# Order, for time on a 2-core machine: formatting; then clippy and the test build on one
-# side while the release build (fat LTO, mostly one long single-threaded link) runs on the
-# other; then two lanes at once: the host tests (cargo test, python, udev) and the vcan tier
-# (a one-vCPU qemu VM on a kernel without CAN). Nothing is compiled twice: the vcan tier
-# runs the test binaries and the release binaries built here.
+# Order, for time on a 2-core machine: formatting; clippy, with the python environment and
+# the vcan harness's self-test (a one-vCPU qemu VM) beside it; the test build and a release
+# build of `tether` and `tether-sim` without fat LTO; then two lanes at once: the host tests
+# (cargo test, python, udev) and the vcan tier. Nothing is built twice: the python tier,
+# the docs' commands and the vcan tier run those release binaries; the docs' `cargo …
+# --release` lines are checked, not built.
 set -uo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -48,15 +49,29 @@ tier() {
 	return "$rc"
 }
 
+# Release code without the release profile's fat LTO and single codegen unit (one long
+# single-threaded link; the demo gains 1.18x from it, the tests nothing), into
+# target/release where the docs' PATH lines look. `cargo build --release` as a user types
+# it rebuilds with LTO.
 release_build() {
-	cargo build --release -p tether-cli -p tether-firmware-sim --bins
+	CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
+		CARGO_PROFILE_RELEASE_DEBUG=false \
+		cargo build --release -p tether-cli -p tether-firmware-sim --bins
+}
+
+# The test build; its JSON (which executables it made) goes to a file the vcan tier reads:
+# cargo holds the build directory's lock while `cargo test` runs, so the vcan lane must not
+# ask cargo again while the host lane's tests run.
+test_build() {
+	cargo test --workspace --no-run --message-format=json-render-diagnostics \
+		>"$TETHER_TEST_ARTIFACTS"
 }
 
 host_lane() {
 	tier unit "tiers 1-3: unit and in-process integration tests (cargo test --workspace)" \
 		cargo test --workspace
 	local python
-	python=$(tests/python/setup-venv.sh 2>>"$logs/venv.log") || {
+	python=$(tests/python/setup-venv.sh 2>>"$logs/venv-again.log") || {
 		echo "the python environment could not be made: $logs/venv.log"
 		return 1
 	}
@@ -70,34 +85,42 @@ host_lane() {
 }
 
 vcan_lane() {
-	tier vcan-selftest "tier 4 harness: tests/vcan/run.sh gives a command vcan0/vcan1 (natively, or in a qemu VM)" \
-		tests/vcan/selftest.sh
 	tier vcan "tier 4-5: SocketCAN across processes: bring-up tools, fault rows, python canopen, the HIL suite" \
 		tests/vcan/suite.sh
 }
 
+export TETHER_TEST_ARTIFACTS="$logs/test-artifacts.json"
 bin_dir="$root/${CARGO_TARGET_DIR:-target}/release"
 case "${CARGO_TARGET_DIR:-}" in /*) bin_dir="$CARGO_TARGET_DIR/release" ;; esac
+export TETHER_BIN_DIR="$bin_dir"
 
 echo "tether tests: logs in $logs"
 if tier fmt "style: cargo fmt --check" cargo fmt --all -- --check; then
-	# The release build goes on beside clippy and the test build (another profile, another
-	# lock); the vcan lane waits for it.
-	tier release "release build of tether and tether-sim (what the docs and the vcan tier run)" \
-		release_build &
-	release_pid=$!
+	# The python environment, made once here: both lanes use it, and two at once would
+	# race to create it.
+	tier venv "python environment: the pinned test tools and tether-monitor in .venv" \
+		tests/python/setup-venv.sh &
+	venv_pid=$!
+	# The harness's self-test needs no build: its VM (one core) runs beside the builds.
+	tier vcan-selftest "tier 4 harness: tests/vcan/run.sh gives a command vcan0/vcan1 (natively, or in a qemu VM)" \
+		tests/vcan/selftest.sh &
+	selftest_pid=$!
 	tier clippy "style: cargo clippy --workspace --all-targets -D warnings" \
 		cargo clippy --workspace --all-targets -- -D warnings
-	tier build "test build: cargo test --workspace --no-run" cargo test --workspace --no-run
-	release_ok=0
-	wait "$release_pid" || release_ok=$?
-	if [ -f "$logs/build.result" ] && [ "$(cut -f2 "$logs/build.result")" = 0 ] && [ "$release_ok" = 0 ]; then
+	tier build "test build: cargo test --workspace --no-run" test_build
+	tier release "release build of tether and tether-sim (no LTO) for the python, docs and vcan tiers" \
+		release_build
+	wait "$selftest_pid"
+	venv_ok=0
+	wait "$venv_pid" || venv_ok=$?
+	built() { [ -f "$logs/$1.result" ] && [ "$(cut -f2 "$logs/$1.result")" = 0 ]; }
+	if built build && built release && [ "$venv_ok" = 0 ]; then
 		host_lane &
 		host_pid=$!
 		vcan_lane
 		wait "$host_pid"
 	else
-		echo "tether tests: the builds failed; no test ran"
+		echo "tether tests: a build or the python environment failed; no test ran"
 	fi
 fi
 
@@ -105,7 +128,7 @@ fi
 total_p=0 total_f=0 total_s=0 any_failed=0
 echo
 printf '%-14s %8s %8s %8s %8s  %s\n' tier passed failed skipped seconds result
-for name in fmt release clippy build unit python udev vcan-selftest vcan; do
+for name in fmt venv vcan-selftest clippy build release unit python udev vcan; do
 	f="$logs/$name.result"
 	if [ ! -f "$f" ]; then
 		printf '%-14s %8s %8s %8s %8s  %s\n' "$name" - - - - "not run"

@@ -371,7 +371,7 @@ fn budgets_or_refuse(
 ) -> Result<Vec<crate::busload::BusBudget>, Failure> {
     let (budgets, warnings) = checked_budgets(cfg, configs).map_err(Failure::BadInput)?;
     for w in warnings {
-        eprintln!("tether: warning: {w}");
+        eprintln!("tether: note: {w}");
     }
     Ok(budgets)
 }
@@ -603,9 +603,15 @@ fn print_summary(report: &ExperimentReport, sims: &[(String, SimFigures)], out: 
     println!("{}", experiment::table(report));
     for (name, s) in sims {
         println!(
-            "{name:>8} plant: peak motor speed {:.0} rpm, peak current {:.2} A, peak voltage {:.1} V, {} voltage-clipped steps, {} hard-stop steps",
-            s.peak_motor_speed_rpm, s.peak_current_a, s.peak_voltage_v, s.voltage_clipped_steps, s.hard_stop_steps
+            "{name:>8} plant: peak motor speed {:.0} rpm, peak current {:.2} A, peak voltage {:.1} V, {} hard-stop steps",
+            s.peak_motor_speed_rpm, s.peak_current_a, s.peak_voltage_v, s.hard_stop_steps
         );
+        if s.limits.reached.is_empty() {
+            println!("{name:>8} limits: none reached");
+        }
+        for r in &s.limits.reached {
+            println!("{name:>8} limits: {r}");
+        }
     }
     println!(
         "outputs in {}: metrics.json, timing.json, summary.json, fig7-*.png/svg, telemetry-*.csv, bus-*.log",

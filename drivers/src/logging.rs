@@ -25,9 +25,12 @@ pub fn init(program: &str, verbosity: u8) {
         }),
         _ => fallback(),
     };
+    // Colours only on a terminal: logs captured to files stay plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     // A second call (a test that runs two commands in one process) keeps the first.
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(ansi)
         .with_writer(std::io::stderr)
         .try_init();
 }

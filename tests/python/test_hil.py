@@ -250,7 +250,14 @@ def test_the_recorded_bus_decodes_to_the_telemetry(lockstep, i, rig):
     # went by before the host opened the bus or after it closed it.
     summary = json.loads((out / "summary.json").read_text())
     lines = {l["file"]: l["lines"] for l in summary["bus_logs"]}[f"bus-{rig}.log"]
-    host_frames = sum(1 for _ in can.LogReader(out / f"bus-{rig}.log"))
+    # Counted as lines, and the format checked on the first thousand only: python-can reads
+    # ~88 000 lines slowly in the TCG VM, and candump's recording is already read in full.
+    with open(out / f"bus-{rig}.log") as f:
+        host_frames = sum(1 for _ in f)
+    for k, msg in enumerate(can.LogReader(out / f"bus-{rig}.log")):
+        assert db.get_message_by_frame_id(msg.arbitration_id).length == len(msg.data), msg
+        if k == 1000:
+            break
     assert lines["dropped"] == 0 and lines["written"] == host_frames, lines
     assert 0 <= n - host_frames <= max(50, n // 100), (n, host_frames)
     print(f"{rig}: candump recorded {frames} frames, tether run's log {host_frames}; row 0 = "

@@ -18,10 +18,16 @@ prefixes=(transport_socketcan sim_vcan)
 # the same features, so nothing is compiled again here (a smaller -p selection would unify
 # other features and rebuild half the tree). Its JSON names the test binaries and the dev
 # build of tether-sim.
+# tests/run-all.sh hands over its build's JSON in TETHER_TEST_ARTIFACTS (its other lane is
+# running `cargo test`, which holds cargo's lock); alone, this asks cargo.
 echo "vcan suite: finding the test binaries of the workspace's test build" >&2
-artifacts=$(mktemp "${TMPDIR:-/tmp}/tether-vcan-artifacts.XXXXXX")
-trap 'rm -f "$artifacts"' EXIT
-cargo test --workspace --no-run --message-format=json 2>/dev/null >"$artifacts"
+if [ -n "${TETHER_TEST_ARTIFACTS:-}" ] && [ -s "$TETHER_TEST_ARTIFACTS" ]; then
+  artifacts=$TETHER_TEST_ARTIFACTS
+else
+  artifacts=$(mktemp "${TMPDIR:-/tmp}/tether-vcan-artifacts.XXXXXX")
+  trap 'rm -f "$artifacts"' EXIT
+  cargo test --workspace --no-run --message-format=json 2>/dev/null >"$artifacts"
+fi
 mapfile -t bins < <(
   python3 - "$artifacts" "${prefixes[@]}" <<'PY'
 import json, sys
@@ -52,7 +58,10 @@ for line in open(sys.argv[1]):
         m = json.loads(line)
     except ValueError:
         continue
-    if m.get("reason") == "compiler-artifact" and m["target"]["name"] == "tether-sim" and m.get("executable"):
+    # The binary itself, not its unit-test harness (also a "bin" target, profile.test true).
+    if (m.get("reason") == "compiler-artifact" and m["target"]["name"] == "tether-sim"
+            and m["target"]["kind"] == ["bin"] and not m["profile"]["test"]
+            and m.get("executable")):
         print(m["executable"])
         break
 PY
@@ -65,18 +74,23 @@ TETHER_INTEROP_PYTHON=$("$root/tests/python/setup-venv.sh")
 export TETHER_INTEROP_DRIVE TETHER_INTEROP_PYTHON
 
 # Rung 4 across processes (tests/python/test_hil.py): tether-sim and tether run over vcan must
-# reproduce the in-process demo's figures, and can-utils' view of the bus must agree. Release builds: the VM emulates floating point ~25x slower.
-echo "vcan suite: release build of tether and tether-sim, in-process demo for reference" >&2
-cargo build --release -p tether-cli -p tether-firmware-sim --bins >&2
-TETHER_BIN_DIR="$root/${CARGO_TARGET_DIR:-target}/release"
-case "${CARGO_TARGET_DIR:-}" in /*) TETHER_BIN_DIR="$CARGO_TARGET_DIR/release" ;; esac
+# reproduce the in-process demo's figures, and can-utils' view of the bus must agree.
+# Release builds: the VM emulates floating point ~25x slower. tests/run-all.sh built them
+# already (without LTO) and says where.
+if [ -z "${TETHER_BIN_DIR:-}" ] || [ ! -x "$TETHER_BIN_DIR/tether" ]; then
+  echo "vcan suite: release build of tether and tether-sim" >&2
+  cargo build --release -p tether-cli -p tether-firmware-sim --bins >&2
+  TETHER_BIN_DIR="$root/${CARGO_TARGET_DIR:-target}/release"
+  case "${CARGO_TARGET_DIR:-}" in /*) TETHER_BIN_DIR="$CARGO_TARGET_DIR/release" ;; esac
+fi
+echo "vcan suite: binaries from $TETHER_BIN_DIR; the in-process demo for reference" >&2
 reference=$(mktemp -d "${TMPDIR:-/tmp}/tether-demo-reference.XXXXXX")
 "$TETHER_BIN_DIR/tether" demo --quiet --out "$reference" >&2
 TETHER_INPROCESS_METRICS="$reference/metrics.json"
 export TETHER_BIN_DIR TETHER_INPROCESS_METRICS
 
 inside=$(mktemp "${TMPDIR:-/tmp}/tether-vcan-inside.XXXXXX.sh")
-trap 'rm -f "$inside" "$artifacts"; rm -rf "$reference"' EXIT
+trap 'rm -f "$inside"; [ "$artifacts" = "${TETHER_TEST_ARTIFACTS:-}" ] || rm -f "$artifacts"; rm -rf "$reference"' EXIT
 cat > "$inside" <<'INSIDE'
 #!/usr/bin/env bash
 # Runs inside the vcan session: every binary, all of them even if one fails.
