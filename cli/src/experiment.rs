@@ -13,7 +13,7 @@ use serde::Serialize;
 use tether_drivers::cia402::{Cia402Rig, Lost, TimingStats};
 use tether_drivers::CanBus;
 use tether_hal::axis::{DriveState, MotorDrive};
-use tether_host::report::metrics::{tracking, SpeedSeries, Tracking};
+use tether_host::report::metrics::{tracking, SpeedSeries, Tracking, EVALUATED_FROM_S};
 use tether_host::report::plot;
 use tether_host::run::{
     disable_all, enable_all, run_phase, stop_safely, OverrunPolicy, RunError, RunPlan, SafeStop,
@@ -139,7 +139,13 @@ pub async fn execute<A: CanBus, B: CanBus>(
                     .iter()
                     .map(|f| {
                         s.spawn(|| {
-                            plot::speed_tracking(&f.speeds, &f.title, Some(&f.png), Some(&f.svg))
+                            plot::speed_tracking(
+                                &f.speeds,
+                                &f.title,
+                                EVALUATED_FROM_S,
+                                Some(&f.png),
+                                Some(&f.svg),
+                            )
                         })
                     })
                     .collect();
@@ -283,7 +289,7 @@ async fn execute_inner<A: CanBus, B: CanBus>(
         keep(&csv, lines);
         *overruns += obs.overruns();
         let exp = phase2?;
-        let t = tracking(&exp.speeds, 1.0);
+        let t = tracking(&exp.speeds, EVALUATED_FROM_S);
         let png = out.join(format!("fig7-{tag}.png"));
         let svg = out.join(format!("fig7-{tag}.svg"));
         let title = format!(

@@ -10,7 +10,8 @@ use anyhow::anyhow;
 use serde::Serialize;
 use tether_drivers::{CanBus, Clock as _, ManualClock, VirtualEndpoint};
 use tether_firmware_sim::sim::config::FaultPlan;
-use tether_firmware_sim::sim::rig::{RigStats, SimRig};
+use tether_firmware_sim::sim::limits::LimitReport;
+use tether_firmware_sim::sim::rig::SimRig;
 use tether_firmware_sim::sim::runner::{self, Mode as SimMode, RunOptions, RunnerStats};
 use tether_firmware_sim::sim::worker::PhysicsWorker;
 use tether_hal::Instant;
@@ -22,7 +23,7 @@ use tether_models::plant::Plant;
 use crate::outcome::{join_error, SimSummary};
 
 /// Peak figures of a simulated rig, for metrics.json.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize)]
 pub struct SimFigures {
     /// Physics steps.
     pub steps: u64,
@@ -44,9 +45,13 @@ pub struct SimFigures {
     pub frames_out: u64,
     /// SYNC frames handled.
     pub syncs: u64,
+    /// Each axis' time at its drive's limits and above its motor's ratings, and what
+    /// was reached, in words.
+    pub limits: LimitReport,
 }
 
-pub fn figures(rig: &RigStats, runner: &RunnerStats) -> SimFigures {
+pub fn figures<P: Plant>(sim: &SimRig<P>, runner: &RunnerStats) -> SimFigures {
+    let rig = &sim.stats();
     SimFigures {
         steps: rig.steps,
         voltage_clipped_steps: rig.voltage_clipped_steps,
@@ -58,6 +63,7 @@ pub fn figures(rig: &RigStats, runner: &RunnerStats) -> SimFigures {
         frames_in: runner.frames_in,
         frames_out: runner.frames_out,
         syncs: runner.syncs,
+        limits: LimitReport::of(sim),
     }
 }
 
@@ -290,7 +296,7 @@ pub fn sim_outcome<P: Plant>(
             s.dropped_out = stats.dropped_out;
             s.bus_errors = stats.bus_errors;
             s.error = r.err().map(|e| format!("{name} simulator: {e}"));
-            (s, Some(figures(&rig.stats(), &stats)))
+            (s, Some(figures(rig.as_ref(), &stats)))
         }
         Err(e) => {
             s.error = Some(join_error(&format!("the {name} simulator"), e));

@@ -94,6 +94,42 @@ fn demo_tracks_within_five_percent_and_is_deterministic() {
             "telemetry lines dropped"
         );
     }
+    // The limits the run reaches are said: trajectory (80) needs about twice the leader
+    // motors' rated speed, and the leader's current loop meets the 24 V supply at peak speed.
+    let sims = ma["simulators"].as_array().expect("simulators");
+    let leader = &sims
+        .iter()
+        .find(|s| s[0] == "leader")
+        .expect("leader figures")[1]["limits"];
+    let reached: Vec<&str> = leader["reached"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_str().unwrap())
+        .collect();
+    assert!(
+        reached.iter().any(|r| r.starts_with("above rated speed")),
+        "{reached:?}"
+    );
+    assert!(
+        reached
+            .iter()
+            .any(|r| r.starts_with("voltage limit reached")),
+        "{reached:?}"
+    );
+    // Legs 1, 2, 4 and 6 run above 8200 rpm for seconds of the 15 s (leg 3 peaks just
+    // below it); every leg meets its current limit in the start transients.
+    let axes = leader["axes"].as_array().unwrap();
+    let above: Vec<f64> = axes
+        .iter()
+        .map(|a| a["above_rated_speed_s"].as_f64().unwrap())
+        .collect();
+    assert!(above.iter().filter(|s| **s > 1.0).count() >= 4, "{above:?}");
+    assert!(
+        axes.iter()
+            .all(|a| a["current_limited_s"].as_f64().unwrap() > 0.0),
+        "{axes:?}"
+    );
     for bus in ["bus-leader.log", "bus-follower.log"] {
         let log = std::fs::read_to_string(a.path().join(bus)).unwrap();
         assert!(log.lines().count() > 10_000, "{bus} too short");

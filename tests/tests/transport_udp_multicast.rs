@@ -1,7 +1,7 @@
 //! The UDP multicast transport (python-can's `udp_multicast` wire format) between sockets of
 //! this process: frames both ways (classic, extended, remote, FD), own echo, isolation of
-//! groups and ports, malformed datagrams, receive-queue overflows, FD on a classic bus, the
-//! typed error for a missing route, a named interface, IPv6.
+//! groups and ports, malformed datagrams, error frames, receive-queue overflows, FD on a
+//! classic bus, the typed error for a missing route, a named interface, IPv6.
 //!
 //! Every test runs in a network namespace of its own, never on the machine's interfaces:
 //! the test binary re-runs itself, that one test only, under `unshare --net` after bringing
@@ -268,13 +268,25 @@ fn bad_datagrams_are_counted_and_skipped_and_fd_is_dropped_on_a_classic_bus() {
         }
         raw.send_to(&encode_datagram(&frames()[3], 1.0), to)
             .unwrap();
+        // python-can may send error frames: they come as the transient error they report.
+        let ef = tether_drivers::socketcan::CanErrorFrame::new_error(0x004, &[0, 0x10]).unwrap();
+        raw.send_to(&encode_datagram(&CanAnyFrame::Error(ef), 1.0), to)
+            .unwrap();
         raw.send_to(&encode_datagram(&frames()[1], 1.0), to)
             .unwrap();
+        let e = tokio::time::timeout(WAIT, classic.recv())
+            .await
+            .unwrap()
+            .unwrap_err();
+        assert!(
+            matches!(e, BusError::ErrorFrame { .. }) && e.is_transient(),
+            "{e}"
+        );
         let r = recv(&classic).await;
         assert_eq!(r.frame, frames()[1]);
         assert_quiet(&classic).await;
         let s = classic.stats();
-        assert_eq!((s.rx_frames, s.rx_malformed), (1, 3));
+        assert_eq!((s.rx_frames, s.rx_malformed, s.error_frames), (1, 3, 1));
         assert_eq!(classic.ignored_fd_frames(), 1);
     });
 }

@@ -187,6 +187,8 @@ pub struct DriveFirmware<B: Board> {
     // costs a fraction of the dictionary writes.
     last_measurement: Measurement,
     ticks: u32,
+    // The cascade stages that limited their output at the last tick (Output::saturation).
+    output_limits: u8,
     // The targets, re-read when `commands_stale` (see the module comment).
     commands: Commands,
     commands_stale: bool,
@@ -228,6 +230,7 @@ impl<B: Board> DriveFirmware<B> {
             fault: None,
             last_measurement: Measurement::default(),
             ticks: 0,
+            output_limits: 0,
             commands: Commands::NONE,
             commands_stale: true,
             events_dropped: 0,
@@ -240,6 +243,13 @@ impl<B: Board> DriveFirmware<B> {
     }
 
     // ---- getters ----
+
+    /// Which stages of the cascade limited their output at the last tick: bit 0 the
+    /// position stage (speed limit), bit 1 the speed stage (current limit), bit 2 the
+    /// current stage (its voltage limit), bit 3 the supply (full duty). 0 when off.
+    pub fn output_limits(&self) -> u8 {
+        self.output_limits
+    }
 
     /// The CANopen node.
     pub fn node(&self) -> &SlaveNode<ENTRIES, 0> {
@@ -333,6 +343,7 @@ impl<B: Board> DriveFirmware<B> {
         let (Ok(raw), Ok(current_a), Ok(supply_v)) = (raw, current_a, supply_v) else {
             self.enter_fault(now, Fault::Sensor);
             self.actuate(Stage::Off, &Setpoint::default(), 0.0, 0.0);
+            self.output_limits = 0;
             self.publish_status(now);
             return;
         };
@@ -370,6 +381,7 @@ impl<B: Board> DriveFirmware<B> {
         };
         let out = self.actuate(stage, &setpoint, current_a, supply_v);
         self.drive.flags.internal_limit = out != 0;
+        self.output_limits = out;
         self.last_measurement = m;
         self.ticks = self.ticks.wrapping_add(1);
         if self.ticks.is_multiple_of(ACTUALS_EVERY) {

@@ -13,6 +13,10 @@ pub struct MotorRating {
     pub rated_current_a: f32,
     /// Torque constant, N·m/A: rated torque 0x6076 = Kt × rated current.
     pub torque_constant_n_m_per_a: f32,
+    /// Rated speed, motor rpm, where the data sheet gives one: the simulator reports the
+    /// time each motor runs above it (a drive does not limit to it).
+    #[cfg_attr(feature = "std", serde(default))]
+    pub rated_speed_rpm: Option<f32>,
 }
 
 /// Protection thresholds.

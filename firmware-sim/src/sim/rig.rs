@@ -90,7 +90,9 @@ pub struct RigSettings {
 pub struct RigStats {
     /// Physics steps taken.
     pub steps: u64,
-    /// Steps in which some axis' voltage was clipped to the supply.
+    /// Steps in which the plant clipped some axis' terminal voltage to the supply (the
+    /// drives limit their own duty first, so this stays 0 unless a drive asks for more than
+    /// full duty; see the per-axis `*_limited_steps` for the drives' own limiting).
     pub voltage_clipped_steps: u64,
     /// Steps in which some axis sat at a hard stop.
     pub hard_stop_steps: u64,
@@ -100,6 +102,21 @@ pub struct RigStats {
     pub peak_voltage_v: f64,
     /// Largest |motor speed| on any axis, rad/s.
     pub peak_motor_speed_rad_s: f64,
+    /// Per axis: steps in which the drive's speed stage held its current reference at the
+    /// current limit (Ia,max).
+    pub current_limited_steps: [u64; 6],
+    /// Per axis: steps in which the drive's current loop asked for more voltage than it
+    /// may apply (its output limit, or full duty on the supply).
+    pub voltage_limited_steps: [u64; 6],
+    /// Per axis: steps with |current| above the motor's rated current.
+    pub above_rated_current_steps: [u64; 6],
+    /// Per axis: steps with |motor speed| above the motor's rated speed (0 where the drive
+    /// parameters give none).
+    pub above_rated_speed_steps: [u64; 6],
+    /// Per axis: largest |motor speed|, rad/s, and largest |current|, A.
+    pub peak_axis_speed_rad_s: [f64; 6],
+    /// See `peak_axis_speed_rad_s`.
+    pub peak_axis_current_a: [f64; 6],
 }
 
 /// One plant with six drives.
@@ -401,11 +418,31 @@ impl<P: Plant> SimRig<P> {
         s.voltage_clipped_steps += u64::from(self.last_report.voltage_clipped != 0);
         s.hard_stop_steps += u64::from(self.last_report.at_hard_stop != 0);
         for (i, v) in volts.iter().enumerate() {
-            s.peak_current_a = s.peak_current_a.max(self.plant.current_a(i).abs());
+            let current_a = self.plant.current_a(i).abs();
+            let speed_rad_s = self.plant.motor_speed_rad_s(i).abs();
+            s.peak_current_a = s.peak_current_a.max(current_a);
             s.peak_voltage_v = s.peak_voltage_v.max(v.abs().min(self.settings.supply_v));
-            s.peak_motor_speed_rad_s = s
-                .peak_motor_speed_rad_s
-                .max(self.plant.motor_speed_rad_s(i).abs());
+            s.peak_motor_speed_rad_s = s.peak_motor_speed_rad_s.max(speed_rad_s);
+            s.peak_axis_speed_rad_s[i] = s.peak_axis_speed_rad_s[i].max(speed_rad_s);
+            s.peak_axis_current_a[i] = s.peak_axis_current_a[i].max(current_a);
+            let Some(d) = self.drives.get(i) else {
+                continue;
+            };
+            // A silent drive's bridge is off: what its firmware last did is not applied.
+            let limits = if self.faults[i].silent {
+                0
+            } else {
+                d.output_limits()
+            };
+            s.current_limited_steps[i] += u64::from(limits & 0b0010 != 0);
+            s.voltage_limited_steps[i] += u64::from(limits & 0b1100 != 0);
+            let rating = &d.params().motor;
+            s.above_rated_current_steps[i] +=
+                u64::from(current_a > f64::from(rating.rated_current_a));
+            if let Some(rpm) = rating.rated_speed_rpm {
+                let rated_rad_s = f64::from(rpm) * core::f64::consts::TAU / 60.0;
+                s.above_rated_speed_steps[i] += u64::from(speed_rad_s > rated_rad_s);
+            }
         }
     }
 }

@@ -73,7 +73,11 @@ impl Tracking {
     }
 }
 
-/// Evaluate `series` from `from_s` on.
+/// The tracking is evaluated from this time of a phase on: the first second is the start
+/// transient (trajectory (80) starts at full speed), left out as in the paper.
+pub const EVALUATED_FROM_S: f64 = 1.0;
+
+/// Per-axis tracking of `series` from `from_s` on.
 pub fn tracking(series: &SpeedSeries, from_s: f64) -> Tracking {
     let mut sum_sq = [0.0f64; 6];
     let mut peak = [0.0f64; 6];

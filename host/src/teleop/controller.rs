@@ -220,11 +220,13 @@ impl Teleop {
     pub fn step(&mut self, fb: &Feedback) -> Result<(Setpoints, CycleRecord), TeleopError> {
         let t = self.cycle as f64 * self.period_s;
         let m = &self.model;
-        let (actual_task, actual_rot, actual_twist) = self.follower_actual(fb);
+        let (actual_task, actual_rot, actual_twist, manipulability) = self.follower_actual(fb);
         let mut rec = CycleRecord {
             t_s: t,
             follower_task_actual: actual_task.into(),
             follower_twist_actual: actual_twist.into(),
+            // Where the follower is; phase 2 records the value its λ was computed from.
+            manipulability,
             ..CycleRecord::default()
         };
 
@@ -346,13 +348,16 @@ impl Teleop {
         Ok((sp, rec))
     }
 
-    fn follower_actual(&self, fb: &Feedback) -> (Vector6<f64>, Matrix3<f64>, Vector6<f64>) {
+    /// The follower's task-space position, tool rotation, twist and manipulability
+    /// √det(Js Jsᵀ) at the measured joints.
+    fn follower_actual(&self, fb: &Feedback) -> (Vector6<f64>, Matrix3<f64>, Vector6<f64>, f64) {
         let chain = &self.model.follower_chain;
         let tool = chain.tool_pose(&fb.follower_q_rad);
         let rot = *tool.rotation.to_rotation_matrix().matrix();
         let task = chain.task_vector(&fb.follower_q_rad);
-        let twist = chain.jacobian(&fb.follower_q_rad) * fb.follower_qd_rad_s;
-        (task, rot, twist)
+        let js = chain.jacobian(&fb.follower_q_rad);
+        let twist = js * fb.follower_qd_rad_s;
+        (task, rot, twist, tether_models::puma::manipulability(&js))
     }
 }
 
