@@ -5,6 +5,8 @@ implementation nobody here wrote), not against our reading of its code:
   extended id, remote, FD with and without bit-rate switch, 64 bytes) and we receive what
   it sends (and skip, counted, a datagram that is no frame);
 - python-can's own-echo behaviour, as our docs state it: its bus hears its own messages;
+- `python -m can.logger` records what our bus sends, `python -m can.player` replays the
+  recording to our bus;
 - `tether-sim` on udp-multicast answers python `canopen` (a drive walked to OPERATION
   ENABLED in cyclic synchronous velocity, a velocity step that settles);
 - `tether scan --bus udp-multicast` finds the six simulated drives; without a multicast
@@ -169,6 +171,42 @@ def test_python_can_refuses_to_be_told_to_receive_its_own_messages():
     with netns.inside():
         with pytest.raises(can.CanInterfaceNotImplementedError):
             can.Bus(interface="udp_multicast", channel=GROUP, receive_own_messages=True)
+
+
+def test_can_logger_records_our_frames_and_can_player_replays_them_to_our_bus(tmp_path):
+    rec, logger_out = tmp_path / "rec.log", tmp_path / "logger.txt"
+    kw = ["-i", "udp_multicast", "--bus-kwargs", f"port={PORT}", "-c", GROUP]
+    sent = [f for f, _ in OURS if "#R" not in f]  # python-can's log format drops a remote length
+    with netns.inside():
+        with open(logger_out, "w") as f:
+            logger = subprocess.Popen([sys.executable, "-m", "can.logger", *kw, "-f", rec],
+                                      stdout=f, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 60
+            while "Connected to" not in logger_out.read_text():
+                assert logger.poll() is None, logger_out.read_text()
+                assert time.monotonic() < deadline, "can.logger did not connect"
+                time.sleep(0.05)
+            r = subprocess.run([peer(), "send", BUS, *sent], capture_output=True, text=True,
+                               timeout=60)
+            assert r.returncode == 0, r.stderr
+            time.sleep(0.5)
+        finally:
+            stop(logger, signal.SIGINT)  # can.logger writes its file on Ctrl-C
+        recorded = rec.read_text().splitlines()
+        assert len(recorded) == len(sent), recorded
+        rx = subprocess.Popen([peer(), "recv", BUS, str(len(sent)), "20000"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert rx.stdout.readline().strip() == "ready", rx.stderr.read()
+            play = subprocess.run([sys.executable, "-m", "can.player", *kw, rec],
+                                  capture_output=True, text=True, timeout=120)
+            assert play.returncode == 0, play.stderr
+            out, err = rx.communicate(timeout=60)
+        finally:
+            stop(rx)
+        assert rx.returncode == 0, f"{out}\n{err}"
+        assert out.splitlines()[:-1] == sent
 
 
 def start_sim(args, log_path):
