@@ -5,6 +5,7 @@ implementation nobody here wrote), not against our reading of its code:
   extended id, remote, FD with and without bit-rate switch, 64 bytes) and we receive what
   it sends (and skip, counted, a datagram that is no frame);
 - python-can's own-echo behaviour, as our docs state it: its bus hears its own messages;
+  our datagrams carry python-can's TTL (1) and come from a socket of their own;
 - `python -m can.logger` records what our bus sends, `python -m can.player` replays the
   recording to our bus;
 - `tether-sim` on udp-multicast answers python `canopen` (a drive walked to OPERATION
@@ -46,6 +47,7 @@ EDS = ROOT / "docs" / "eds" / "tether-drive.eds"
 GROUP = "239.74.163.2"
 PORT = 43113
 BUS = f"udp-multicast:{GROUP}:{PORT}"
+IP_RECVTTL = getattr(socket, "IP_RECVTTL", 12)  # <linux/in.h>; python's socket lacks it
 
 
 def target():
@@ -165,6 +167,39 @@ def test_our_bus_receives_what_python_can_sends_and_skips_what_is_no_frame():
         # message it sent (one socket, in the group, multicast loop on): our docs say so and
         # our bus does not do it by default. Should python-can change, this says so.
         assert [m.arbitration_id for m in bus_own] == [m.arbitration_id for m, _ in THEIRS]
+
+
+def test_our_datagrams_carry_python_cans_ttl_and_come_from_a_socket_of_their_own():
+    with netns.inside():
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        sock.bind((GROUP, PORT))
+        sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
+                        socket.inet_aton(GROUP) + socket.inet_aton("0.0.0.0"))
+        sock.setsockopt(socket.IPPROTO_IP, IP_RECVTTL, 1)
+        sock.settimeout(5)
+        bus = python_bus()
+        try:
+            bus.send(msg(arbitration_id=0x100, data=b"\x01"))
+            r = subprocess.run([peer(), "send", BUS, "101#02"], capture_output=True, text=True,
+                               timeout=60)
+            assert r.returncode == 0, r.stderr
+            seen = []
+            for _ in range(2):
+                data, cmsgs, _, sender = sock.recvmsg(4096, socket.CMSG_SPACE(4))
+                ttl = [int.from_bytes(d, sys.byteorder) for lvl, typ, d in cmsgs
+                       if lvl == socket.IPPROTO_IP and typ == socket.IP_TTL]  # cmsg type 2
+                seen.append((sender[1], ttl))
+        finally:
+            bus.shutdown()
+            sock.close()
+    (theirs_port, theirs_ttl), (ours_port, ours_ttl) = seen
+    # python-can's hop_limit=1 default, and ours.
+    assert theirs_ttl == ours_ttl == [1], seen
+    # python-can sends from its one socket, bound to the group's port (so it hears itself);
+    # ours from a socket of its own, which is how it knows its own datagrams.
+    assert theirs_port == PORT and ours_port != PORT, seen
 
 
 def test_python_can_refuses_to_be_told_to_receive_its_own_messages():
