@@ -19,6 +19,24 @@ pub trait Clock: Send + Sync {
 /// A clock shared between a transport and whoever else must agree on its time.
 pub type SharedClock = Arc<dyn Clock>;
 
+/// A kernel receive time (wall clock, `SO_TIMESTAMPNS`) mapped onto `clock`: now on the
+/// clock less the frame's age on the wall clock, never earlier than the last stamp in
+/// `last_ns` (which it updates). What SocketCAN and UDP multicast receives are stamped with.
+pub(crate) fn stamp_kernel_time(
+    clock: &dyn Clock,
+    last_ns: &AtomicU64,
+    kernel: Option<std::time::SystemTime>,
+) -> Instant {
+    let now = clock.now().as_nanos();
+    let age = kernel
+        .and_then(|k| std::time::SystemTime::now().duration_since(k).ok())
+        .unwrap_or(Duration::ZERO);
+    let age = u64::try_from(age.as_nanos()).unwrap_or(u64::MAX);
+    let t = now.saturating_sub(age);
+    let prev = last_ns.fetch_max(t, Ordering::AcqRel);
+    Instant::from_nanos(t.max(prev))
+}
+
 impl<F> Clock for F
 where
     F: Fn() -> Instant + Send + Sync,

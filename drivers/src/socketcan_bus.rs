@@ -14,7 +14,7 @@
 use std::io;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, SystemTime};
+use std::time::SystemTime;
 
 use socketcan::{
     CanAnyFrame, CanError, CanFdSocket, CanFilter, CanTimestamps, Socket, SocketOptions,
@@ -259,14 +259,7 @@ impl SocketCanBus {
     /// The kernel receive time mapped onto our clock: now on the clock, less the frame's
     /// age on the wall clock; never earlier than the previous stamp.
     fn stamp(&self, kernel: Option<SystemTime>) -> Instant {
-        let now = self.clock.now().as_nanos();
-        let age = kernel
-            .and_then(|k| SystemTime::now().duration_since(k).ok())
-            .unwrap_or(Duration::ZERO);
-        let age = u64::try_from(age.as_nanos()).unwrap_or(u64::MAX);
-        let t = now.saturating_sub(age);
-        let prev = self.last_stamp_ns.fetch_max(t, Ordering::AcqRel);
-        Instant::from_nanos(t.max(prev))
+        crate::clock::stamp_kernel_time(&*self.clock, &self.last_stamp_ns, kernel)
     }
 
     fn accept(&self, frame: CanAnyFrame, ts: CanTimestamps) -> Result<Received, BusError> {

@@ -492,14 +492,7 @@ impl UdpMulticastBus {
     /// The kernel receive time mapped onto our clock (as `SocketCanBus` does): now on the
     /// clock less the datagram's age on the wall clock, never earlier than the last stamp.
     fn stamp(&self, kernel: Option<SystemTime>) -> Instant {
-        let now = self.clock.now().as_nanos();
-        let age = kernel
-            .and_then(|k| SystemTime::now().duration_since(k).ok())
-            .unwrap_or(Duration::ZERO);
-        let age = u64::try_from(age.as_nanos()).unwrap_or(u64::MAX);
-        let t = now.saturating_sub(age);
-        let prev = self.last_stamp_ns.fetch_max(t, Ordering::AcqRel);
-        Instant::from_nanos(t.max(prev))
+        crate::clock::stamp_kernel_time(&*self.clock, &self.last_stamp_ns, kernel)
     }
 
     /// Reads one datagram (`WouldBlock` when there is none) and decides what it is.
