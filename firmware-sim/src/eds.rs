@@ -1,8 +1,12 @@
 //! EDS (CiA 306 electronic data sheet) generation from an object-dictionary table.
 //!
 //! The drive's EDS, `docs/eds/tether-drive.eds`, is generated from
-//! [`DRIVE_OBJECTS`](crate::drive::objects::DRIVE_OBJECTS) alone, so the file CANopen tools
-//! read and the dictionary the firmware serves cannot drift apart:
+//! [`DRIVE_OBJECTS`](crate::drive::objects::DRIVE_OBJECTS) and
+//! [`power_on_values`](crate::drive::objects::power_on_values) of the parameters the
+//! drives of `tether-sim --rig leader` are flashed with: the table and the list the
+//! firmware itself loads at boot, so the file CANopen tools read and the dictionary a
+//! freshly booted drive serves cannot drift apart (`DefaultValue` = what a fresh drive
+//! holds; the statusword and actual values are what it holds before its first update):
 //!
 //! ```sh
 //! cargo run -p tether-firmware-sim --bin tether-eds > docs/eds/tether-drive.eds
@@ -17,7 +21,7 @@
 //!
 //! - signed integers, UNSIGNED8/16 in decimal; UNSIGNED32 as `0x` and eight hex digits;
 //!   BOOLEAN as 0/1; REAL32 in shortest round-trip decimal (`0`, `1.5`, `0.0000001`);
-//! - [`DefaultValue::NodeIdPlus`] as `$NODEID+0x180`;
+//! - [`DefaultValue::NodeIdPlus`] as `$NODEID+0x180` (`$NODEID+0x40000180` with bit 30);
 //! - DOMAIN defaults as hex bytes, VISIBLE_STRING as the text.
 //!
 //! The table is checked before anything is written (sorted, one name and object code per
@@ -29,6 +33,9 @@
 use core::fmt::{self, Write};
 
 use tether_canopen::od::{DataType, DefaultValue, ObjectCode, ObjectDesc, Value};
+
+use crate::drive::objects::power_on_values;
+use crate::drive::DriveParams;
 
 /// What an EDS says that the object table does not.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -72,7 +79,7 @@ pub const REGENERATE_COMMAND: &str =
 /// The drive's EDS description.
 pub const DRIVE_EDS_INFO: EdsInfo<'static> = EdsInfo {
     file_name: "tether-drive.eds",
-    file_version: 1,
+    file_version: 2,
     file_revision: 0,
     description: "Tether CiA 402 servo drive (tether-firmware-sim)",
     created_by: "tether-eds",
@@ -87,8 +94,12 @@ pub const DRIVE_EDS_INFO: EdsInfo<'static> = EdsInfo {
     comments: &[
         "Generated from tether_firmware_sim::drive::objects::DRIVE_OBJECTS. Do not edit.",
         "Regenerate: cargo run -p tether-firmware-sim --bin tether-eds > docs/eds/tether-drive.eds",
-        "Defaults of tuning objects (0x2000-0x2007) and motor ratings (0x6075/0x6076) are",
-        "placeholders: the drive stores the parameters it is flashed with at boot.",
+        "DefaultValue is what a drive of tether-sim --rig leader (rigs/leader-sim.toml) holds at",
+        "power-on and after NMT reset node: the table with the parameters it is flashed with",
+        "(drive::objects::power_on_values). Drives flashed with other parameters (the follower's)",
+        "differ in 0x1017, 0x2000-0x2007, 0x6065, 0x6066, 0x6075, 0x6076, 0x6080 and 0x6085.",
+        "Statusword and actual values (0x6041, 0x6064, 0x606C, 0x6077-0x6079) change once booted.",
+        "TPDO COB-IDs have bit 30 set: the drive answers no RTR.",
     ],
 };
 
@@ -129,6 +140,13 @@ pub enum EdsError {
         /// Sub-index.
         sub: u8,
     },
+    /// A value given to replace a default names no entry of the table.
+    NoSuchEntry {
+        /// Index.
+        index: u16,
+        /// Sub-index.
+        sub: u8,
+    },
     /// A CiA 306 mandatory object (0x1000, 0x1001, 0x1018 sub 1-3) is missing.
     MissingMandatory {
         /// Index.
@@ -142,6 +160,8 @@ pub enum EdsError {
     },
     /// A bit rate CiA 306 does not list.
     UnsupportedBaudRate(u16),
+    /// The built-in leader rig description does not build (a build error of the crate).
+    BuiltInRig,
     /// The writer failed.
     Write,
 }
@@ -170,6 +190,12 @@ impl fmt::Display for EdsError {
                 f,
                 "default or limit of 0x{index:04X}:{sub} does not fit its data type"
             ),
+            EdsError::NoSuchEntry { index, sub } => {
+                write!(
+                    f,
+                    "a default is given for 0x{index:04X}:{sub}, which the table lacks"
+                )
+            }
             EdsError::MissingMandatory { index } => {
                 write!(f, "mandatory object 0x{index:04X} is missing or incomplete")
             }
@@ -185,6 +211,9 @@ impl fmt::Display for EdsError {
             EdsError::UnsupportedBaudRate(r) => {
                 write!(f, "{r} kbit/s is not a CiA 306 bit rate")
             }
+            EdsError::BuiltInRig => {
+                f.write_str("the built-in leader rig (rigs/leader-sim.toml) does not build")
+            }
             EdsError::Write => f.write_str("the output writer failed"),
         }
     }
@@ -198,27 +227,76 @@ impl From<fmt::Error> for EdsError {
     }
 }
 
-/// The drive's EDS: [`write_eds`] of `DRIVE_OBJECTS` with [`DRIVE_EDS_INFO`].
-pub fn write_drive_eds<W: Write>(out: &mut W) -> Result<(), EdsError> {
-    write_eds(out, &crate::drive::objects::DRIVE_OBJECTS, &DRIVE_EDS_INFO)
+/// The EDS of a drive flashed with `params`: [`write_eds_with`] of `DRIVE_OBJECTS`, the
+/// [`power_on_values`] of `params` and [`DRIVE_EDS_INFO`].
+pub fn write_drive_eds<W: Write>(out: &mut W, params: &DriveParams) -> Result<(), EdsError> {
+    write_eds_with(
+        out,
+        &crate::drive::objects::DRIVE_OBJECTS,
+        &power_on_values(params),
+        &DRIVE_EDS_INFO,
+    )
 }
 
-/// The drive's EDS as a string.
+/// The parameters the committed EDS describes: those node 1 of the built-in leader rig
+/// (`tether-sim --rig leader`, `rigs/leader-sim.toml`) is flashed with, as the rig flashes
+/// it (with the rig's encoder resolution and current-loop period).
+#[cfg(feature = "std")]
+pub fn drive_eds_params() -> Result<DriveParams, EdsError> {
+    use crate::sim::config::{BuiltRig, RigKind, SimRigConfig};
+    let rig = SimRigConfig::builtin(RigKind::Leader).and_then(|c| c.build());
+    let params = match &rig {
+        Ok(BuiltRig::Leader(r)) => r.drives().first().map(|d| *d.params()),
+        _ => None,
+    };
+    params.ok_or(EdsError::BuiltInRig)
+}
+
+/// The drive's EDS as a string: [`write_drive_eds`] of [`drive_eds_params`].
 #[cfg(feature = "std")]
 pub fn drive_eds() -> Result<String, EdsError> {
     let mut s = String::new();
-    write_drive_eds(&mut s)?;
+    write_drive_eds(&mut s, &drive_eds_params()?)?;
     Ok(s)
 }
 
-/// Write the EDS of `table` (sorted by index, then sub-index) described by `info`.
-/// Checks everything first: on an error nothing has been written.
+/// Write the EDS of `table` (sorted by index, then sub-index) described by `info`, its
+/// defaults as the table gives them. Checks everything first: on an error nothing has
+/// been written.
 pub fn write_eds<W: Write>(
     out: &mut W,
     table: &[ObjectDesc],
     info: &EdsInfo<'_>,
 ) -> Result<(), EdsError> {
+    write_eds_with(out, table, &[], info)
+}
+
+/// [`write_eds`] with `values` (index, sub-index, value) as the `DefaultValue` of their
+/// entries in place of the table's: what a device that loads them at power-on holds. Each
+/// must name an entry of the table and fit its data type.
+pub fn write_eds_with<W: Write>(
+    out: &mut W,
+    table: &[ObjectDesc],
+    values: &[(u16, u8, Value)],
+    info: &EdsInfo<'_>,
+) -> Result<(), EdsError> {
     check_table(table)?;
+    for &(index, sub, v) in values {
+        let d = table
+            .iter()
+            .find(|d| (d.index, d.sub) == (index, sub))
+            .ok_or(EdsError::NoSuchEntry { index, sub })?;
+        if !value_fits(d, Some(v)) {
+            return Err(EdsError::BadValue { index, sub });
+        }
+    }
+    let power_on = |d: &ObjectDesc| {
+        let mut d = *d;
+        if let Some(&(_, _, v)) = values.iter().find(|w| (w.0, w.1) == (d.index, d.sub)) {
+            d.default = DefaultValue::Value(v);
+        }
+        d
+    };
     let identity = identity(table)?;
     check_info(info)?;
     write_header(out, table, info, identity)?;
@@ -236,7 +314,7 @@ pub fn write_eds<W: Write>(
         }
         writeln!(out)?;
         for o in of_cat() {
-            write_object(out, o)?;
+            write_object(out, o, power_on)?;
         }
     }
     Ok(())
@@ -441,13 +519,17 @@ fn write_header<W: Write>(
 }
 
 /// `[1018]` and, for ARRAY/RECORD, `[1018sub0]`...
-fn write_object<W: Write>(out: &mut W, entries: &[ObjectDesc]) -> Result<(), EdsError> {
+fn write_object<W: Write>(
+    out: &mut W,
+    entries: &[ObjectDesc],
+    power_on: impl Fn(&ObjectDesc) -> ObjectDesc,
+) -> Result<(), EdsError> {
     let first = &entries[0];
     writeln!(out, "[{:04X}]", first.index)?;
     writeln!(out, "ParameterName={}", first.object_name)?;
     writeln!(out, "ObjectType=0x{:X}", first.object_code as u8)?;
     if first.object_code == ObjectCode::Var {
-        write_entry_keys(out, first)?;
+        write_entry_keys(out, &power_on(first))?;
         writeln!(out)?;
         return Ok(());
     }
@@ -457,7 +539,7 @@ fn write_object<W: Write>(out: &mut W, entries: &[ObjectDesc]) -> Result<(), Eds
         writeln!(out, "[{:04X}sub{:X}]", d.index, d.sub)?;
         writeln!(out, "ParameterName={}", d.name)?;
         writeln!(out, "ObjectType=0x{:X}", ObjectCode::Var as u8)?;
-        write_entry_keys(out, d)?;
+        write_entry_keys(out, &power_on(d))?;
         writeln!(out)?;
     }
     Ok(())

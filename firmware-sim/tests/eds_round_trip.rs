@@ -1,12 +1,16 @@
 //! The generated EDS, read back with a small INI reader of its own, says exactly what
 //! `DRIVE_OBJECTS` says: every entry once, with its type, access, mapping flag, default
-//! and limits, and the object lists of CiA 306 covering every index once.
+//! (the power-on value of the drives it describes) and limits, and the object lists of
+//! CiA 306 covering every index once; and a freshly built and booted drive of that rig
+//! holds every default the EDS gives (python canopen checks the same over the bus:
+//! `tests/python/test_canopen_defects.py`).
 
 use std::collections::BTreeMap;
 
-use tether_canopen::od::{DefaultValue, ObjectCode, Value};
-use tether_firmware_sim::drive::objects::DRIVE_OBJECTS;
-use tether_firmware_sim::eds::drive_eds;
+use tether_canopen::od::{DefaultValue, ObjectCode, ObjectDesc, Value};
+use tether_firmware_sim::drive::objects::{power_on_values, DRIVE_OBJECTS};
+use tether_firmware_sim::eds::{drive_eds, drive_eds_params};
+use tether_firmware_sim::sim::config::{BuiltRig, RigKind, SimRigConfig};
 
 type Ini = BTreeMap<String, BTreeMap<String, String>>;
 
@@ -52,6 +56,15 @@ fn raw_of(text: &str, like: Value) -> u32 {
     }
 }
 
+/// The default the EDS must give: the power-on value where the flashed parameters set one.
+fn power_on(d: &ObjectDesc) -> DefaultValue {
+    let params = drive_eds_params().unwrap();
+    power_on_values(&params)
+        .into_iter()
+        .find(|&(i, s, _)| (i, s) == (d.index, d.sub))
+        .map_or(d.default, |(_, _, v)| DefaultValue::Value(v))
+}
+
 fn section_name(index: u16, sub: u8, code: ObjectCode) -> String {
     match code {
         ObjectCode::Var => format!("{index:04X}"),
@@ -83,7 +96,7 @@ fn every_entry_reads_back_as_described() {
         assert_eq!(int(&s["DataType"]), d.data_type as i64, "[{name}]");
         assert_eq!(s["AccessType"], d.access.eds(), "[{name}]");
         assert_eq!(s["PDOMapping"], if d.pdo_mappable { "1" } else { "0" });
-        match d.default {
+        match power_on(d) {
             DefaultValue::Value(v) => {
                 assert_eq!(raw_of(&s["DefaultValue"], v), v.to_raw(), "[{name}]")
             }
@@ -156,5 +169,65 @@ fn device_info_matches_the_identity_object() {
         ("BaudRate_1000", "1"),
     ] {
         assert_eq!(dev[key], want, "{key}");
+    }
+}
+
+/// The EDS's `DefaultValue` of `d` for node `node`, as raw bits.
+fn eds_default(ini: &Ini, d: &ObjectDesc, node: u8) -> u32 {
+    let text = &ini[&section_name(d.index, d.sub, d.object_code)]["DefaultValue"];
+    match text.strip_prefix("$NODEID+") {
+        Some(base) => int(base) as u32 + u32::from(node),
+        None => raw_of(text, Value::from_raw(d.data_type, 0).unwrap()),
+    }
+}
+
+/// Objects whose value is the drive's state or a measurement, not a parameter.
+const STATE_AND_ACTUALS: [u16; 6] = [0x6041, 0x6064, 0x606C, 0x6077, 0x6078, 0x6079];
+
+#[test]
+fn every_drive_of_the_leader_rig_holds_the_eds_defaults_at_power_on() {
+    let ini = parse(&drive_eds().unwrap());
+    let BuiltRig::Leader(mut rig) = SimRigConfig::builtin(RigKind::Leader)
+        .unwrap()
+        .build()
+        .unwrap()
+    else {
+        panic!("the leader description builds a leader rig")
+    };
+    let differing = |rig: &tether_firmware_sim::sim::rig::SimRig<_>| {
+        let mut out = Vec::new();
+        for drive in rig.drives() {
+            let node = drive.node().node_id().raw();
+            for d in &DRIVE_OBJECTS {
+                let held = drive.node().od().get(d.index, d.sub).unwrap().to_raw();
+                if held != eds_default(&ini, d, node) {
+                    out.push((node, d.index, d.sub, held));
+                }
+            }
+        }
+        out
+    };
+    // Flashed, not yet booted: every entry of all six drives.
+    assert_eq!(differing(&rig), [], "(node, index, sub, value held)");
+    rig.boot();
+    // Booted: Switch on disabled; any other difference only in state and actual values.
+    for (node, index, sub, held) in differing(&rig) {
+        assert!(
+            STATE_AND_ACTUALS.contains(&index),
+            "node {node} 0x{index:04X}:{sub} holds 0x{held:08X} after boot"
+        );
+        if index == 0x6041 {
+            assert_eq!(held & 0x4F, 0x40, "node {node}: Switch on disabled");
+        }
+    }
+}
+
+#[test]
+fn the_eds_says_no_rtr_on_every_tpdo() {
+    let ini = parse(&drive_eds().unwrap());
+    for n in 0..4 {
+        let text = &ini[&format!("{:04X}sub1", 0x1800 + n)]["DefaultValue"];
+        let base = int(text.strip_prefix("$NODEID+").unwrap());
+        assert_ne!(base & (1 << 30), 0, "TPDO{}: {text}", n + 1);
     }
 }

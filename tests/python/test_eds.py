@@ -128,7 +128,8 @@ def test_node_relative_cob_ids(od):
     cases = [
         ((0x1014, 0), 0x80), ((0x1200, 1), 0x600), ((0x1200, 2), 0x580),
         ((0x1400, 1), 0x200), ((0x1401, 1), 0x300), ((0x1402, 1), 0x8000_0400),
-        ((0x1800, 1), 0x180), ((0x1801, 1), 0x280), ((0x1803, 1), 0x8000_0480),
+        # TPDOs: bit 30 set, the drive answers no RTR.
+        ((0x1800, 1), 0x4000_0180), ((0x1801, 1), 0x4000_0280), ((0x1803, 1), 0xC000_0480),
     ]
     for (index, sub), base in cases:
         v = var(od, index, sub)

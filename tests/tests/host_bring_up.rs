@@ -114,7 +114,9 @@ async fn six_nodes_come_up_with_the_packed_layout() {
                 255,
                 0x6040_0010,
                 0x8000_0400 + node,
-                0x180 + node,
+                // Bit 30 (no RTR) stays set whatever bring-up writes: the drives answer no
+                // remote frames.
+                0x4000_0180 + node,
                 1,
                 0x6064_0020,
                 0x606C_0020,
@@ -122,7 +124,7 @@ async fn six_nodes_come_up_with_the_packed_layout() {
                 40,
                 10,
                 3,
-                0x8000_0480 + node,
+                0xC000_0480 + node,
                 2000,
                 50,
                 (0x7F << 16) | 200,

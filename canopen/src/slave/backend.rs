@@ -54,6 +54,19 @@ fn check_comm(
     }
 }
 
+/// The node answers no remote frames (CiA 301 makes RTR optional and CiA advises against
+/// it; CAN FD has none), so bit 30 of a TPDO COB-ID ("no RTR allowed") is read-only 1: a
+/// write with it clear is stored with it set, the way devices with read-only COB-ID bits
+/// ignore them. Every other value is stored as written.
+fn keep_no_rtr(index: u16, sub: u8, v: Value) -> Value {
+    match (pdo::PdoObject::of(index), sub, v) {
+        (Some(pdo::PdoObject::Comm(pdo::Direction::Tx, _)), 1, Value::U32(raw)) => {
+            Value::U32(raw | pdo::COB_NO_RTR)
+        }
+        _ => v,
+    }
+}
+
 impl<const N: usize, const B: usize> SdoBackend for Backend<'_, N, B> {
     fn upload(&mut self, addr: ObjectAddr, out: &mut [u8]) -> Result<usize, AbortCode> {
         self.od.sdo_read(addr.index, addr.sub, out)
@@ -69,7 +82,7 @@ impl<const N: usize, const B: usize> SdoBackend for Backend<'_, N, B> {
             Some(v) => {
                 pdo::check_write(self.od, self.state, index, sub, v)?;
                 check_comm(self.hb, index, sub, v)?;
-                self.od.set(index, sub, v)?;
+                self.od.set(index, sub, keep_no_rtr(index, sub, v))?;
             }
             None => self.od.set_bytes(index, sub, data)?,
         }
@@ -85,6 +98,25 @@ impl<const N: usize, const B: usize> SdoBackend for Backend<'_, N, B> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tpdo_cob_ids_keep_no_rtr_and_nothing_else_changes() {
+        use pdo::{COB_INVALID, COB_NO_RTR};
+        for index in [0x1800, 0x1801, 0x1802, 0x1803] {
+            for raw in [0x183, COB_INVALID | 0x183, COB_NO_RTR | 0x183] {
+                assert_eq!(
+                    keep_no_rtr(index, 1, Value::U32(raw)),
+                    Value::U32(raw | COB_NO_RTR),
+                    "0x{index:04X} 0x{raw:08X}"
+                );
+            }
+        }
+        // RPDOs (bit 30 reserved there), other sub-indices and objects: as written.
+        assert_eq!(keep_no_rtr(0x1400, 1, Value::U32(0x203)), Value::U32(0x203));
+        assert_eq!(keep_no_rtr(0x1800, 2, Value::U8(1)), Value::U8(1));
+        assert_eq!(keep_no_rtr(0x1A00, 1, Value::U32(0x183)), Value::U32(0x183));
+        assert_eq!(keep_no_rtr(0x1014, 0, Value::U32(0x83)), Value::U32(0x83));
+    }
 
     #[test]
     fn sync_and_emcy_cob_ids_refuse_restricted_ids() {

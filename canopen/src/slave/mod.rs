@@ -16,6 +16,10 @@
 //! 0x1014–0x1017, 0x1400–0x1BFF) at boot, after NMT resets and after SDO writes to those
 //! objects; call [`SlaveNode::reload`] after changing them from the application.
 //!
+//! Remote frames are not answered (RTR is optional in CiA 301 and CAN FD has none), so bit
+//! 30 of every TPDO COB-ID ("no RTR allowed") stays set: give it in the table's defaults,
+//! and an SDO write that clears it is stored with it set.
+//!
 //! On SYNC (Operational): latched synchronous RPDOs are stored into the OD first
 //! ([`Event::RpdoApplied`]), then due TPDOs are sampled from the OD and queued, then
 //! [`Event::Sync`] is reported. The firmware therefore keeps actual values in the OD up to

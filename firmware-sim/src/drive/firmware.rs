@@ -19,7 +19,7 @@
 use tether_canopen::cia402::{Drive402, OperationMode, State402};
 use tether_canopen::cob::PdoNum;
 use tether_canopen::nmt::NmtState;
-use tether_canopen::od::{Slot, Value};
+use tether_canopen::od::Slot;
 use tether_canopen::slave::{Event, SlaveNode};
 use tether_canopen::{AbortCode, NodeId};
 use tether_hal::can::Frame;
@@ -27,7 +27,7 @@ use tether_hal::Instant;
 
 use super::board::Board;
 use super::faults::{Fault, FaultMonitor};
-use super::objects::{DriveDictionary, DRIVE_OBJECTS, ENTRIES, SUPPORTED_MODES};
+use super::objects::{power_on_values, DriveDictionary, DRIVE_OBJECTS, ENTRIES, SUPPORTED_MODES};
 use super::params::DriveParams;
 use crate::control::{Cascade, LagParams, Measurement, PidGains, Setpoint, Stage};
 
@@ -174,7 +174,10 @@ pub struct DriveFirmware<B: Board> {
     sync_time: Instant,
     // Speed reference of a running quick-stop / halt / fault-reaction ramp, rad/s.
     ramp_speed_rad_s: Option<f32>,
-    last_statusword: u16,
+    // The statusword and mode display as last written to the dictionary; `None` when the
+    // dictionary no longer holds them (before boot, after NMT reset node put 0x6041 back
+    // at its table value), so the next publish writes them whatever they are.
+    last_statusword: Option<u16>,
     // CSP interpolation segment: from, to (counts), start time, period.
     segment: Option<Segment>,
     // Host-loss quick stops end in Switch on disabled (option-2 behaviour) whatever 0x605A
@@ -224,7 +227,7 @@ impl<B: Board> DriveFirmware<B> {
             position_counts: 0,
             sync_time: Instant::ZERO,
             ramp_speed_rad_s: None,
-            last_statusword: 0,
+            last_statusword: None,
             segment: None,
             host_lost: false,
             fault: None,
@@ -263,7 +266,7 @@ impl<B: Board> DriveFirmware<B> {
 
     /// The statusword as last published.
     pub fn statusword(&self) -> u16 {
-        self.last_statusword
+        self.last_statusword.unwrap_or(0)
     }
 
     /// The fault that put the drive in Fault, if any.
@@ -295,6 +298,7 @@ impl<B: Board> DriveFirmware<B> {
 
     /// Boot: boot-up message, Pre-operational, CiA 402 to Switch on disabled.
     pub fn boot(&mut self, now: Instant) {
+        self.last_statusword = None;
         self.node.boot(now);
         self.drive = Drive402::new(SUPPORTED_MODES, OperationMode::CyclicSyncPosition);
         self.drive.set_quick_stop_option(self.od_i16(0x605A, 6));
@@ -412,73 +416,10 @@ impl<B: Board> DriveFirmware<B> {
         self.node.od().read_i16(index, 0).unwrap_or(default)
     }
 
-    fn rad_per_count(&self) -> f32 {
-        self.params.cascade.rad_per_count()
-    }
-
-    /// Write the flashed parameters into the dictionary (boot and NMT reset node).
+    /// Write the flashed parameters into the dictionary (boot and NMT reset node): the
+    /// [`power_on_values`] of the parameters, the same list the EDS's defaults come from.
     fn store_parameters(&mut self) -> Result<(), FirmwareError> {
-        let p = self.params;
-        let c = p.cascade;
-        let counts_per_rad = 1.0 / self.rad_per_count();
-        let rated_torque_mnm = p.motor.torque_constant_n_m_per_a * p.motor.rated_current_a * 1000.0;
-        let mut writes: [(u16, u8, Value); 33] = [
-            (0x1017, 0, Value::U16(p.heartbeat_ms)),
-            (0x2000, 1, Value::F32(c.current.kp)),
-            (0x2000, 2, Value::F32(c.current.ki)),
-            (0x2000, 3, Value::F32(c.current.kd)),
-            (0x2000, 4, Value::F32(c.current.derivative_filter_s)),
-            (0x2000, 5, Value::F32(c.current.output_limit)),
-            (0x2001, 1, Value::F32(c.speed.kp)),
-            (0x2001, 2, Value::F32(c.speed.ki)),
-            (0x2001, 3, Value::F32(c.speed.kd)),
-            (0x2001, 4, Value::F32(c.speed.derivative_filter_s)),
-            (0x2001, 5, Value::F32(c.speed.output_limit)),
-            (0x2002, 1, Value::F32(c.position.kp)),
-            (0x2002, 2, Value::F32(c.position.ki)),
-            (0x2002, 3, Value::F32(c.position.kd)),
-            (0x2002, 4, Value::F32(c.position.derivative_filter_s)),
-            (0x2002, 5, Value::F32(c.position.output_limit)),
-            (0x2003, 1, Value::U8(c.lag.is_some() as u8)),
-            (0x2003, 2, Value::F32(c.lag.map_or(0.0, |l| l.t1_s))),
-            (0x2003, 3, Value::F32(c.lag.map_or(0.0, |l| l.t2_s))),
-            (
-                0x2004,
-                1,
-                Value::U32((c.current_period_s * 1e6 + 0.5) as u32),
-            ),
-            (0x2004, 2, Value::U16(c.speed_divider)),
-            (0x2004, 3, Value::U16(c.position_divider)),
-            (0x2005, 1, Value::U32(c.counts_per_revolution)),
-            (0x2006, 1, Value::F32(p.protection.over_current_trip_a)),
-            (0x2006, 2, Value::F32(p.protection.supply_min_v)),
-            (0x2006, 3, Value::F32(p.protection.supply_max_v)),
-            (0x2007, 1, Value::F32(c.speed_filter_s)),
-            (0x2007, 2, Value::F32(c.back_emf_feedforward_v_s_per_rad)),
-            (0x2007, 3, Value::F32(p.motor.torque_constant_n_m_per_a)),
-            (
-                0x6065,
-                0,
-                Value::U32((p.protection.following_error_window_rad * counts_per_rad) as u32),
-            ),
-            (
-                0x6066,
-                0,
-                Value::U16(p.protection.following_error_timeout_ms),
-            ),
-            (
-                0x6075,
-                0,
-                Value::U32(((p.motor.rated_current_a * 1000.0) as u32).max(1)),
-            ),
-            (0x6076, 0, Value::U32((rated_torque_mnm as u32).max(1))),
-        ];
-        let decel = (p.protection.quick_stop_deceleration_rad_s2 * counts_per_rad) as u32;
-        let max_rpm = (c.position.output_limit * 60.0 / core::f32::consts::TAU) as u32;
-        for (index, sub, v) in writes.iter_mut().map(|w| *w).chain([
-            (0x6085, 0, Value::U32(decel)),
-            (0x6080, 0, Value::U32(max_rpm)),
-        ]) {
+        for (index, sub, v) in power_on_values(&self.params) {
             self.od()
                 .set(index, sub, v)
                 .map_err(|a| FirmwareError::Parameter(index, sub, a))?;
@@ -566,14 +507,20 @@ impl<B: Board> DriveFirmware<B> {
                     self.node.reload(now);
                 }
                 Event::ResetNode => {
-                    // Restore the stored parameters, then start the drive afresh.
+                    // Restore the stored parameters, then start the drive afresh: Not ready
+                    // to switch on, and at once (transition 1) Switch on disabled. The node
+                    // put 0x6041 back at its table value 0: the statusword must be written
+                    // again even where it equals the one before the reset.
                     let _ = self.store_parameters();
                     self.load_tuning();
                     self.drive = Drive402::new(SUPPORTED_MODES, OperationMode::CyclicSyncPosition);
                     self.drive.set_quick_stop_option(self.od_i16(0x605A, 6));
                     self.drive.init_done();
+                    self.last_statusword = None;
                     self.fault = None;
                     self.ramp_speed_rad_s = None;
+                    self.host_lost = false;
+                    self.segment = None;
                 }
                 _ => {}
             }
@@ -827,12 +774,12 @@ impl<B: Board> DriveFirmware<B> {
         self.drive.flags.oms12 =
             self.drive.state() == State402::OperationEnabled && !self.drive.halt();
         let sw = self.drive.statusword();
-        if sw != self.last_statusword {
+        if Some(sw) != self.last_statusword {
             let mode = self.drive.mode() as i8;
             let at = self.at;
             let _ = self.od().write_u16_at(at.statusword, sw);
             let _ = self.od().write_i8_at(at.mode_display, mode);
-            self.last_statusword = sw;
+            self.last_statusword = Some(sw);
             // Event-driven TPDOs carry actual values too: bring them up to date first.
             let m = self.last_measurement;
             self.write_actuals(&m);

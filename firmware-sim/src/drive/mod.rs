@@ -16,3 +16,6 @@ pub use board::{Board, HalBoard, SensorFault};
 pub use faults::Fault;
 pub use firmware::{DriveFirmware, FirmwareError};
 pub use params::{DriveParams, MotorRating, Protection};
+
+#[cfg(all(test, feature = "std"))]
+mod tests;

@@ -12,14 +12,18 @@
 //!
 //! Default PDO mapping follows CiA 402's habits (RPDO1 controlword + target position,
 //! TPDO1 statusword + position actual, …); the host remaps at bring-up to its own layout.
+//! The drive answers no remote frames, so every TPDO COB-ID has bit 30 (no RTR allowed)
+//! set, and the slave keeps it set whatever a master writes (`tether_canopen::slave`).
 
 use tether_canopen::cob::PdoNum;
 use tether_canopen::od::{self, Access, DefaultValue, ObjectCode, ObjectDesc, Value};
 use tether_canopen::pdo::{
-    rpdo_objects, tpdo_objects, MapEntry, COB_INVALID, RPDO_OBJECTS, TPDO_OBJECTS,
+    rpdo_objects, tpdo_objects, MapEntry, COB_INVALID, COB_NO_RTR, RPDO_OBJECTS, TPDO_OBJECTS,
 };
 use tether_canopen::slave::{comm_objects, Identity, COMM_OBJECTS};
 use tether_canopen::AbortCode;
+
+use super::params::DriveParams;
 
 /// CiA 402 device type: servo drive (0x0192 profile, type 0x0002).
 pub const DEVICE_TYPE: u32 = 0x0002_0192;
@@ -91,7 +95,7 @@ const R4: [ObjectDesc; RPDO_OBJECTS] = rpdo_objects(
 );
 const T1: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
     PdoNum::P1,
-    DefaultValue::NodeIdPlus(0x180),
+    DefaultValue::NodeIdPlus(COB_NO_RTR | 0x180),
     1,
     0,
     0,
@@ -99,7 +103,7 @@ const T1: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
 );
 const T2: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
     PdoNum::P2,
-    DefaultValue::NodeIdPlus(0x280),
+    DefaultValue::NodeIdPlus(COB_NO_RTR | 0x280),
     1,
     0,
     0,
@@ -107,7 +111,7 @@ const T2: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
 );
 const T3: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
     PdoNum::P3,
-    DefaultValue::NodeIdPlus(COB_INVALID | 0x380),
+    DefaultValue::NodeIdPlus(COB_INVALID | COB_NO_RTR | 0x380),
     255,
     0,
     0,
@@ -115,7 +119,7 @@ const T3: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
 );
 const T4: [ObjectDesc; TPDO_OBJECTS] = tpdo_objects(
     PdoNum::P4,
-    DefaultValue::NodeIdPlus(COB_INVALID | 0x480),
+    DefaultValue::NodeIdPlus(COB_INVALID | COB_NO_RTR | 0x480),
     255,
     0,
     0,
@@ -129,8 +133,10 @@ const fn ro(index: u16, name: &'static str, v: Value) -> ObjectDesc {
     ObjectDesc::value(index, name, Access::Ro, v)
 }
 
-/// CiA 402 objects (defaults are placeholders: the firmware writes its parameters at boot),
-/// and 0x1006, which the drive uses to interpolate CSP targets between SYNCs.
+/// CiA 402 objects, and 0x1006, which the drive uses to interpolate CSP targets between
+/// SYNCs. Where the parameters a drive is flashed with decide a value (0x6065, 0x6066,
+/// 0x6075, 0x6076, 0x6080, 0x6085), the default here is a placeholder that
+/// [`power_on_values`] replaces at boot and in the EDS.
 const PROFILE: [ObjectDesc; 29] = [
     rw(0x1006, "Communication cycle period", Value::U32(0)),
     ro(0x603F, "Error code", Value::U16(0)).mappable(),
@@ -344,6 +350,73 @@ pub static DRIVE_OBJECTS: [ObjectDesc; ENTRIES] = od::sorted(od::concat(COMM_PDO
 
 /// The drive's object dictionary type (no string or domain storage).
 pub type DriveDictionary = od::ObjectDictionary<ENTRIES, 0>;
+
+/// How many entries [`power_on_values`] sets.
+pub const POWER_ON_VALUES: usize = 35;
+
+/// The entries a drive flashed with `p` holds at power-on where they differ from the
+/// table's placeholders: what the firmware writes at boot and after NMT reset node (the
+/// way a real drive restores its stored parameters), and what the EDS gives as their
+/// `DefaultValue` ([`crate::eds::write_drive_eds`]): one list, so the two cannot drift.
+/// Units as in the module docs: 0x6065 in increments, 0x6080 in rpm (from the position
+/// loop's speed limit), 0x6085 in increments/s², 0x6075 in mA, 0x6076 in mN·m.
+pub fn power_on_values(p: &DriveParams) -> [(u16, u8, Value); POWER_ON_VALUES] {
+    let c = p.cascade;
+    let counts_per_rad = 1.0 / c.rad_per_count();
+    let rated_torque_mnm = p.motor.torque_constant_n_m_per_a * p.motor.rated_current_a * 1000.0;
+    let following_window = p.protection.following_error_window_rad * counts_per_rad;
+    let decel = p.protection.quick_stop_deceleration_rad_s2 * counts_per_rad;
+    let max_rpm = c.position.output_limit * 60.0 / core::f32::consts::TAU;
+    [
+        (0x1017, 0, Value::U16(p.heartbeat_ms)),
+        (0x2000, 1, Value::F32(c.current.kp)),
+        (0x2000, 2, Value::F32(c.current.ki)),
+        (0x2000, 3, Value::F32(c.current.kd)),
+        (0x2000, 4, Value::F32(c.current.derivative_filter_s)),
+        (0x2000, 5, Value::F32(c.current.output_limit)),
+        (0x2001, 1, Value::F32(c.speed.kp)),
+        (0x2001, 2, Value::F32(c.speed.ki)),
+        (0x2001, 3, Value::F32(c.speed.kd)),
+        (0x2001, 4, Value::F32(c.speed.derivative_filter_s)),
+        (0x2001, 5, Value::F32(c.speed.output_limit)),
+        (0x2002, 1, Value::F32(c.position.kp)),
+        (0x2002, 2, Value::F32(c.position.ki)),
+        (0x2002, 3, Value::F32(c.position.kd)),
+        (0x2002, 4, Value::F32(c.position.derivative_filter_s)),
+        (0x2002, 5, Value::F32(c.position.output_limit)),
+        (0x2003, 1, Value::U8(c.lag.is_some() as u8)),
+        (0x2003, 2, Value::F32(c.lag.map_or(0.0, |l| l.t1_s))),
+        (0x2003, 3, Value::F32(c.lag.map_or(0.0, |l| l.t2_s))),
+        (
+            0x2004,
+            1,
+            Value::U32((c.current_period_s * 1e6 + 0.5) as u32),
+        ),
+        (0x2004, 2, Value::U16(c.speed_divider)),
+        (0x2004, 3, Value::U16(c.position_divider)),
+        (0x2005, 1, Value::U32(c.counts_per_revolution)),
+        (0x2006, 1, Value::F32(p.protection.over_current_trip_a)),
+        (0x2006, 2, Value::F32(p.protection.supply_min_v)),
+        (0x2006, 3, Value::F32(p.protection.supply_max_v)),
+        (0x2007, 1, Value::F32(c.speed_filter_s)),
+        (0x2007, 2, Value::F32(c.back_emf_feedforward_v_s_per_rad)),
+        (0x2007, 3, Value::F32(p.motor.torque_constant_n_m_per_a)),
+        (0x6065, 0, Value::U32(following_window as u32)),
+        (
+            0x6066,
+            0,
+            Value::U16(p.protection.following_error_timeout_ms),
+        ),
+        (
+            0x6075,
+            0,
+            Value::U32(((p.motor.rated_current_a * 1000.0) as u32).max(1)),
+        ),
+        (0x6076, 0, Value::U32((rated_torque_mnm as u32).max(1))),
+        (0x6080, 0, Value::U32(max_rpm as u32)),
+        (0x6085, 0, Value::U32(decel as u32)),
+    ]
+}
 
 /// The drive's check on bus writes: CiA 402's (0x6060 names a mode 0x6502 lists), and a
 /// communication cycle period 0x1006 that is 0 or a whole number of current-loop periods
