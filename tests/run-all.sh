@@ -75,11 +75,12 @@ host_lane() {
 		echo "the python environment could not be made: $logs/venv.log"
 		return 1
 	}
-	tier python "tier 5, host side: python canopen, cantools, python-can, tether-monitor, python-can's udp_multicast (in network namespaces); the docs' commands as written" \
+	tier python "tier 5, host side: python canopen, cantools, python-can, tether-monitor, python-can's udp_multicast (in network namespaces), python canopen's regression tests of the drive's defects; the docs' commands as written" \
 		env TETHER_BIN_DIR="$bin_dir" TETHER_DOCS_REQUIRE_BINS=1 \
 		"$python" -m pytest -q -rs tests/python/test_eds.py tests/python/test_dbc.py \
 		tests/python/test_monitor.py tests/python/test_docs_commands.py \
-		tests/python/test_tier_counts.py tests/python/test_udp_multicast.py
+		tests/python/test_tier_counts.py tests/python/test_udp_multicast.py \
+		tests/python/test_canopen_defects.py
 	tier udev "udev rules and networkd files (udevadm verify where available, else the grammar checker)" \
 		tests/udev/check.sh
 }
