@@ -250,6 +250,8 @@ impl<B: CanBus> Cia402Rig<B> {
             Pacing::LockStep { .. } => None,
             Pacing::RealTime => Some(self.wait_deadline(period).await),
         };
+        // Real time: the wait for the deadline is no part of the host's turnaround.
+        let waited = deadline.map(|_| TokioInstant::now() - entered);
         let now = self.protocol_now();
         let lockstep = deadline.is_none();
         if !lockstep {
@@ -259,7 +261,10 @@ impl<B: CanBus> Cia402Rig<B> {
         self.core.begin_cycle(now);
         let out = TokioInstant::now();
         if let Some(t) = self.last_feedback_in.take() {
-            self.stats.turnaround.add(out - t);
+            let busy = out.saturating_duration_since(t);
+            self.stats
+                .turnaround
+                .add(busy.saturating_sub(waited.unwrap_or_default()));
         }
         self.flush().await.map_err(|e| self.bus_error(e))?;
         let sync_out = TokioInstant::now();
@@ -323,9 +328,25 @@ impl<B: CanBus> Cia402Rig<B> {
             tokio::time::sleep_until(deadline).await;
             return deadline;
         }
-        // tokio timers fire on a 1 ms wheel, up to a tick late: sleep to `spin` before the
-        // deadline, then busy-wait the rest.
-        if deadline > now + spin {
+        if !clock_paused() && blocking_allowed() {
+            // The thread's own high-resolution timer (nanosleep) wakes within tens of µs,
+            // so the busy-wait after it needs only HR_SPIN of the period, not tokio's tick:
+            // the host burns ~0.2 ms of CPU per cycle, not ~1 ms, which on a small
+            // machine is CPU the simulator, the recorders and the OS need.
+            let spin = spin.min(HR_SPIN);
+            // Once back to the runtime first: rigs cycled together (`join!`) each enter
+            // their cycle before one of them sleeps the thread.
+            tokio::task::yield_now().await;
+            let now = TokioInstant::now();
+            if deadline > now + spin {
+                let nap = (deadline - spin) - now;
+                // Blocks this worker, as the busy-wait does: the control loop keeps a
+                // worker of its own; the runtime's other tasks run on the others.
+                std::thread::sleep(nap);
+            }
+        } else if deadline > now + spin {
+            // tokio timers fire on a 1 ms wheel, up to a tick late: sleep to `spin` before
+            // the deadline, then busy-wait the rest.
             tokio::time::sleep_until(deadline - spin).await;
         }
         let (wall0, tokio0) = (std::time::Instant::now(), TokioInstant::now());
@@ -604,6 +625,33 @@ impl<B: CanBus> Cia402Rig<B> {
         let t = self.start_sdo_write(axis, index, sub, data)?;
         self.sdo_finish(t).await.map(|_| ())
     }
+}
+
+/// Real time on the thread's high-resolution timer: how long before a deadline the sleep
+/// ends and the busy-wait starts. nanosleep wakes up to its timer slack (50 µs for normal
+/// threads, none under `SCHED_FIFO`) plus the wake-up latency late.
+const HR_SPIN: Duration = Duration::from_micros(200);
+
+/// Whether tokio's clock is paused (a test): it then moves only when the runtime sleeps,
+/// and a sleep on the thread's own timer would wait wall-clock time for nothing. Running,
+/// it moves between two reads (nanosecond resolution); paused, not within 20 µs.
+fn clock_paused() -> bool {
+    let (wall0, tokio0) = (std::time::Instant::now(), TokioInstant::now());
+    while wall0.elapsed() < Duration::from_micros(20) {
+        if TokioInstant::now() != tokio0 {
+            return false;
+        }
+        std::hint::spin_loop();
+    }
+    true
+}
+
+/// Whether the cycle may sleep on its thread: only on a multi-threaded runtime. On a
+/// current-thread one (a simulator in the same runtime) the thread must come back to the
+/// runtime until the busy-wait.
+fn blocking_allowed() -> bool {
+    tokio::runtime::Handle::try_current()
+        .is_ok_and(|h| h.runtime_flavor() != tokio::runtime::RuntimeFlavor::CurrentThread)
 }
 
 impl<B: CanBus> ControlCycle for Cia402Rig<B> {

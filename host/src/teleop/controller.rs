@@ -242,6 +242,11 @@ impl Teleop {
                 twist_from_pose_rate(&pose, &rate)
             }
             Phase::Track => {
+                if self.cycle == 0 {
+                    // Bumpless start: from where the leader is, not from the recording's
+                    // start pose (see `start_pose`).
+                    self.leader_pose = start_pose(m, &fb.leader_legs_m);
+                }
                 // This step moves the commanded leader from recording sample `i` (where the
                 // previous step aimed) to sample `j`; past the end it holds the last one.
                 let last = self.recording.task.len().saturating_sub(1);
@@ -358,6 +363,38 @@ impl Teleop {
         let js = chain.jacobian(&fb.follower_q_rad);
         let twist = js * fb.follower_qd_rad_s;
         (task, rot, twist, tether_models::puma::manipulability(&js))
+    }
+}
+
+/// Where a track phase starts its commanded leader: the pose of the measured legs
+/// (forward kinematics, warm-started at neutral), kept in the box; neutral if the legs
+/// name no pose.
+///
+/// The recording starts at neutral, but the previous phase need not have left the leader
+/// there: a track phase ends holding the recording's last sample, a fraction of a
+/// millimetre off neutral in lock-step and more when real-time cycles came late or were
+/// skipped (the follower recorded further behind). Restarting the integration at neutral
+/// then commanded that distance in one SYNC (0.28 mm in the lock-step demo, three top-speed
+/// steps; 0.9–1.2 mm measured under load, refused by the leader's `max_step` of 1 mm).
+/// From the measured pose the first set point differs from the previous phase's last one
+/// by the following error only, and the closed-loop correction (bounded error, bounded leg
+/// speed) carries the leader onto the recorded path within the first second, which the
+/// tracking figures leave out. With the correction off (`clik_gain_per_s = 0`) the phase
+/// keeps the offset, as the paper's open loop keeps any.
+fn start_pose(m: &TeleopModel, legs_m: &Vector6<f64>) -> Pose {
+    let opts = tether_models::stewart::FkOptions::default();
+    match tether_models::stewart::kinematics::solve_pose(
+        &m.leader_geometry,
+        legs_m,
+        &Pose::zeros(),
+        &opts,
+    ) {
+        Ok((mut pose, _)) => {
+            let mut rate = PoseRate::zeros();
+            clamp_to_box(&m.leader_workspace, &mut pose, &mut rate);
+            pose
+        }
+        Err(_) => Pose::zeros(),
     }
 }
 
@@ -487,6 +524,71 @@ mod tests {
             .fold(0.0, f64::max);
         eprintln!("fastest leg feed-forward {fastest:.4} m/s");
         assert!(fastest <= m.leader_max_leg_speed_m_s * 1.02, "{fastest}");
+    }
+
+    #[test]
+    fn a_track_phase_starts_where_the_leader_is_and_closes_on_the_recording() {
+        let m = model();
+        let mut record = Teleop::record(m.clone(), PERIOD_S);
+        run(&mut record, 2500);
+        let recording = record.into_recording();
+        // The leader was left 2 mm and 10 mrad off neutral (a previous phase that ended
+        // behind its recording): more than a max_step of 1 mm of leg from the neutral
+        // legs, so restarting at neutral would be refused.
+        let off = Pose::new(2e-3, 0.0, 0.0, 0.0, 0.0, 10e-3);
+        let legs_off = Legs::new(&m.leader_geometry, &off).lengths_m;
+        let neutral = Legs::new(&m.leader_geometry, &Pose::zeros()).lengths_m;
+        assert!(
+            (legs_off - neutral).amax() > 1e-3,
+            "{}",
+            (legs_off - neutral).amax()
+        );
+        let mut track = Teleop::track(m.clone(), recording.clone());
+        let held = Setpoints {
+            leader_legs_m: legs_off,
+            follower_q_rad: m.joint_map.joints_for_legs(&legs_off),
+            ..Setpoints::default()
+        };
+        let mut sent = vec![held, held];
+        for _ in 0..1000 {
+            let s = &sent[sent.len() - 2];
+            let fb = Feedback {
+                leader_legs_m: s.leader_legs_m,
+                leader_leg_speeds_m_s: s.leader_leg_speeds_m_s,
+                follower_q_rad: s.follower_q_rad,
+                follower_qd_rad_s: s.follower_qd_rad_s,
+            };
+            sent.push(track.step(&fb).unwrap().0);
+        }
+        // No set point moves a leg further than the bounded leg speed allows in a cycle
+        // (2 % over: the bound is applied at the cycle's starting pose), the first
+        // included.
+        let top_step_m = m.leader_max_leg_speed_m_s * PERIOD_S * 1.02;
+        for (k, w) in sent.windows(2).enumerate() {
+            let step = (w[1].leader_legs_m - w[0].leader_legs_m).amax();
+            assert!(step <= top_step_m, "cycle {k}: {step} m > {top_step_m} m");
+        }
+        // After the first second (what the tracking figures evaluate) the commanded
+        // follower is back on the recording, as from a neutral start.
+        let error_at = |k: usize| {
+            let q = m.joint_map.joints_for_legs(&sent[k + 2].leader_legs_m);
+            let tool = m.follower_chain.tool_pose(&q);
+            let i = k + 1 + m.lookahead_cycles;
+            let e = task_error(
+                &recording.task[i],
+                &recording.rotation[i],
+                &tool.translation.vector,
+                tool.rotation.to_rotation_matrix().matrix(),
+            );
+            (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm())
+        };
+        // It starts off the path (m, rad) and is on it within half a second.
+        let (p0, r0) = error_at(0);
+        assert!(p0 > 2e-3 && r0 > 1e-2, "{p0} {r0}");
+        for k in 250..900 {
+            let (p, r) = error_at(k);
+            assert!(p < 2e-5 && r < 5e-5, "cycle {k}: {p} m, {r} rad");
+        }
     }
 
     #[test]
