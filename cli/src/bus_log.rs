@@ -121,6 +121,10 @@ impl<B: CanBus> CanBus for LoggedBus<B> {
     fn supports_fd(&self) -> bool {
         self.inner.supports_fd()
     }
+
+    fn settled(&self) -> bool {
+        self.inner.settled()
+    }
 }
 
 #[cfg(test)]

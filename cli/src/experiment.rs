@@ -22,7 +22,6 @@ use tether_host::telemetry::RecordStats;
 use tether_host::teleop::{DampingSettings, Teleop, TeleopModel};
 
 use crate::observer::TelemetryObserver;
-use tether_firmware_sim::sim::worker::PhysicsWorker;
 
 /// One phase-2 run's figures.
 #[derive(Clone, Debug, Serialize)]
@@ -95,9 +94,6 @@ pub struct Settings {
     pub show_progress: bool,
     /// What a late cycle does.
     pub overrun: OverrunPolicy,
-    /// Format telemetry rows as background work on this thread (the demo's physics
-    /// worker) instead of in the control loop.
-    pub formatter: Option<Arc<PhysicsWorker>>,
 }
 
 /// Run phase 1 once and phase 2 per policy; write the outputs into `out`. On every exit
@@ -252,7 +248,6 @@ async fn execute_inner<A: CanBus, B: CanBus>(
             label,
             stop.clone(),
             (settings.show_progress, settings.overrun),
-            settings.formatter.clone(),
         )
     };
     let mut keep = |path: &Path, lines: RecordStats| {

@@ -17,7 +17,6 @@
 mod bus_log;
 mod busload;
 mod config;
-mod deferred;
 mod experiment;
 mod observer;
 mod outcome;
@@ -63,10 +62,6 @@ enum Command {
         /// on at the next period) or `stop` (a fault stop). Lock-step never overruns.
         #[arg(long, default_value = "skip")]
         overrun: tether_host::run::OverrunPolicy,
-        /// Run the follower's physics on a thread of its own: `auto` (when two or more CPUs
-        /// are available), `on` or `off`. The outputs are the same bit for bit either way.
-        #[arg(long, value_enum, default_value = "auto")]
-        physics_worker: rigs::WorkerChoice,
         /// Test hook: panic a worker, `leader-sim@SECONDS` or `follower-sim@SECONDS` of
         /// simulated time, to check that every output survives.
         #[arg(long, hide = true)]
@@ -294,14 +289,12 @@ async fn dispatch(command: Command) -> Result<(), Failure> {
             out,
             quiet,
             overrun,
-            physics_worker,
             inject_panic,
         } => {
             let o = rigs::Options {
                 progress: !quiet,
                 overrun,
                 inject_panic,
-                physics_worker,
             };
             return rigs::demo(&config, out, o, stop.clone()).await;
         }
@@ -315,7 +308,6 @@ async fn dispatch(command: Command) -> Result<(), Failure> {
                 progress: !quiet,
                 overrun,
                 inject_panic: None,
-                physics_worker: rigs::WorkerChoice::Off,
             };
             return rigs::run(&config, out, o, stop.clone()).await;
         }

@@ -2,11 +2,8 @@
 //! flag and the answer to a control-loop overrun.
 
 use std::path::Path;
-use std::sync::Arc;
 
-use crate::deferred::DeferredRecorder;
 use indicatif::{ProgressBar, ProgressStyle};
-use tether_firmware_sim::sim::worker::PhysicsWorker;
 use tether_host::fixed_decimal::push_fixed;
 use tether_host::run::{AxisCurrents, Observer, Overrun, OverrunPolicy};
 use tether_host::telemetry::{RecordError, RecordStats, Recorder};
@@ -92,7 +89,7 @@ impl Row {
 /// Writes one CSV row per cycle and drives the progress bar.
 pub struct TelemetryObserver {
     /// Rows are formatted on the demo's physics worker when there is one.
-    recorder: DeferredRecorder,
+    recorder: Recorder,
     progress: ProgressBar,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     overrun: OverrunPolicy,
@@ -126,17 +123,15 @@ fn header() -> String {
 
 impl TelemetryObserver {
     /// Telemetry to `path`, a bar over `total_cycles`, stopping when `stop` is set, and
-    /// `overrun` the answer to a late cycle; rows formatted on `formatter` if given.
+    /// `overrun` the answer to a late cycle.
     pub fn create(
         path: &Path,
         total_cycles: u64,
         label: &str,
         stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
         (show_progress, overrun): (bool, OverrunPolicy),
-        formatter: Option<Arc<PhysicsWorker>>,
     ) -> Result<Self, RecordError> {
         let recorder = Recorder::create(path, &[header()], 1 << 16)?;
-        let recorder = DeferredRecorder::new(recorder, formatter);
         let progress = if show_progress {
             let pb = ProgressBar::new(total_cycles);
             pb.set_style(
@@ -180,7 +175,7 @@ impl Observer for TelemetryObserver {
         i: &AxisCurrents,
     ) {
         let row = Row::new(phase, fb, sp, rec, i);
-        self.recorder.write(move |r| r.record(row.line()));
+        self.recorder.record(row.line());
         // The bar's prefix names the phase; no message repeats it.
         self.progress.inc(1);
     }

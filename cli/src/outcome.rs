@@ -142,8 +142,6 @@ pub struct Speed {
     pub wall_s: f64,
     /// `simulated_s / wall_s`.
     pub real_time_factor: f64,
-    /// Whether the follower's physics ran on a worker thread (`--physics-worker`).
-    pub physics_worker: bool,
 }
 
 impl Summary {
@@ -169,14 +167,6 @@ impl Summary {
         crate::experiment::write_metrics(&path, self)?;
         Ok(path)
     }
-}
-
-/// The message of a panic payload.
-pub fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    p.downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 /// How a run ended, from everything that can go wrong, root causes first; the summary.
@@ -234,14 +224,6 @@ pub fn report_outcome(summary: &Summary, out: &Path) -> Result<(), Failure> {
             "{}{saved}",
             summary.error.as_deref().unwrap_or("stopped")
         ))),
-    }
-}
-
-/// The message of a worker task that did not finish normally.
-pub fn join_error(what: &str, e: tokio::task::JoinError) -> String {
-    match e.try_into_panic() {
-        Ok(p) => format!("{what} panicked: {}", panic_message(p.as_ref())),
-        Err(e) => format!("{what} was cancelled: {e}"),
     }
 }
 

@@ -7,9 +7,7 @@ use std::sync::Arc;
 use anyhow::{anyhow, Context as _};
 use serde::Serialize;
 use tether_drivers::cia402::{bring_up, RigBusConfig};
-use tether_drivers::{
-    AnyBus, BusSpec, CanBus, ManualClock, SharedClock, VirtualBus, VirtualEndpoint,
-};
+use tether_drivers::{AnyBus, BusSpec, CanBus, SharedClock};
 use tether_firmware_sim::sim::config::{BuiltRig, PlantDesc, SimRigConfig};
 use tether_hal::axis::AxisKind;
 use tether_hal::Instant;
@@ -22,10 +20,10 @@ use tether_models::stewart::{LeaderPlant, LeaderRig};
 use crate::bus_log::LoggedBus;
 use crate::config::{rig_bus_from_plant, RunConfig, Transport};
 use crate::experiment::{self, Execution, ExperimentReport, FileRecord};
-use crate::outcome::{conclude, join_error, report_outcome, HostSummary, Speed};
-use crate::workers::{sim_outcome, spawn_logger, spawn_sim, PanicAt, SimFigures};
+use crate::outcome::{conclude, report_outcome, HostSummary, Speed};
+use crate::workers::{lock_step_options, sim_outcome, BusLog, PanicAt, SimFigures};
 use crate::Failure;
-use tether_firmware_sim::sim::worker::PhysicsWorker;
+use tether_firmware_sim::sim::stepped::SteppedBus;
 
 /// Both rigs' descriptions, loaded and checked.
 #[derive(Clone)]
@@ -286,29 +284,6 @@ pub struct Options {
     pub overrun: OverrunPolicy,
     /// Panic a worker (a test of the exit paths; `demo` only).
     pub inject_panic: Option<PanicAt>,
-    /// Whether the follower's physics gets a thread of its own (`demo` only).
-    pub physics_worker: WorkerChoice,
-}
-
-/// `tether demo --physics-worker`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum WorkerChoice {
-    /// When two or more CPUs are available.
-    Auto,
-    /// Always (on one CPU it only costs).
-    On,
-    /// Never: everything on one thread.
-    Off,
-}
-
-impl WorkerChoice {
-    fn wanted(self) -> bool {
-        match self {
-            WorkerChoice::Auto => PhysicsWorker::useful(),
-            WorkerChoice::On => true,
-            WorkerChoice::Off => false,
-        }
-    }
 }
 
 impl Options {
@@ -316,7 +291,6 @@ impl Options {
         experiment::Settings {
             show_progress: self.progress,
             overrun: self.overrun,
-            formatter: None,
         }
     }
 }
@@ -412,142 +386,71 @@ pub async fn demo(
     };
     let out = out_dir(&cfg, out).map_err(Failure::BadInput)?;
 
-    // Two in-process buses, stamped with simulated time (the lock-step runners set it).
-    let make = |name: &str| {
-        let clock = ManualClock::new(Instant::ZERO);
-        let shared: SharedClock = Arc::new(clock.clone());
-        let bus = VirtualBus::builder(name)
-            .queue_capacity(1 << 16)
-            .shared_clock(shared.clone())
-            .build();
-        (bus, clock, shared)
-    };
-    let (lbus, lclock, lshared) = make("leader");
-    let (fbus, fclock, fshared) = make("follower");
-    // Every endpoint exists before a simulator starts, so nobody misses the boot-ups; the
-    // simulators stop first and the loggers after them, so the logs hold every frame.
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let (log_stop_tx, log_stop_rx) = tokio::sync::watch::channel(false);
-    let (lsim_ep, fsim_ep) = (
-        Arc::new(lbus.endpoint("sim")),
-        Arc::new(fbus.endpoint("sim")),
+    // Each rig's simulator behind an in-memory bus the host steps: one thread, no
+    // hand-offs, the frames a function of the frame sequence alone.
+    let llog = BusLog::create(&out.join("bus-leader.log"), "vcan0").map_err(Failure::Run)?;
+    let flog = BusLog::create(&out.join("bus-follower.log"), "vcan1").map_err(Failure::Run)?;
+    let lbus = SteppedBus::new(
+        "leader/host",
+        leader_rig,
+        lock_step_options(&rigs.leader_sim.file.faults),
+        Some(llog.tap()),
     );
-    let (lhost_ep, fhost_ep) = (lbus.endpoint("host"), fbus.endpoint("host"));
-    // The follower's physics (the larger part) on a thread of its own when there is a
-    // second CPU: it runs while this thread runs the leader's physics, and formats the
-    // telemetry and the bus logs while it waits.
-    let physics_worker = if o.physics_worker.wanted() {
-        let w = PhysicsWorker::start("follower-physics")
-            .map_err(|e| Failure::Run(anyhow!("cannot start the physics worker thread: {e}")))?;
-        Some(Arc::new(w))
-    } else {
-        None
-    };
-    let llog = spawn_logger(
-        lbus.endpoint("log"),
-        "vcan0",
-        &out.join("bus-leader.log"),
-        log_stop_rx.clone(),
-        physics_worker.clone(),
-    )
-    .map_err(Failure::Run)?;
-    let flog = spawn_logger(
-        fbus.endpoint("log"),
-        "vcan1",
-        &out.join("bus-follower.log"),
-        log_stop_rx,
-        physics_worker.clone(),
-    )
-    .map_err(Failure::Run)?;
+    let fbus = SteppedBus::new(
+        "follower/host",
+        follower_rig,
+        lock_step_options(&rigs.follower_sim.file.faults),
+        Some(flog.tap()),
+    );
     let panic_at = |leader: bool| {
         o.inject_panic
             .filter(|p| p.leader == leader)
-            .map(|p| p.at_s)
+            .map(|p| Instant::from_secs_f64(p.at_s))
     };
+    if let Some(t) = panic_at(true) {
+        lbus.panic_at(t);
+    }
+    if let Some(t) = panic_at(false) {
+        fbus.panic_at(t);
+    }
+    let (lclock, fclock) = (lbus.clock(), fbus.clock());
     let started = std::time::Instant::now();
-    let lsim = spawn_sim(
-        leader_rig,
-        lsim_ep.clone(),
-        lclock.clone(),
-        &rigs.leader_sim.file.faults,
-        panic_at(true),
-        stop_rx.clone(),
-        None,
-    );
-    let fsim = spawn_sim(
-        follower_rig,
-        fsim_ep.clone(),
-        fclock,
-        &rigs.follower_sim.file.faults,
-        panic_at(false),
-        stop_rx.clone(),
-        physics_worker.clone(),
-    );
-
-    let host = {
-        let (cfg, rigs, out) = (cfg.clone(), rigs.clone(), out.clone());
-        let settings = experiment::Settings {
-            formatter: physics_worker.clone(),
-            ..o.settings()
-        };
-        let stop = stop.clone();
-        tokio::spawn(async move {
-            host_part(
-                (lhost_ep, fhost_ep),
-                (leader_cfg, follower_cfg),
-                (lshared, fshared),
-                &cfg,
-                &rigs,
-                &out,
-                settings,
-                stop,
-            )
-            .await
-        })
-    };
-    let host = match host.await {
-        Ok(h) => h,
-        Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
-        Err(e) => Err(anyhow!("the host task: {e}")),
-    };
+    let host = host_part(
+        (&lbus, &fbus),
+        (leader_cfg, follower_cfg),
+        (Arc::new(lclock.clone()), Arc::new(fclock)),
+        &cfg,
+        &rigs,
+        &out,
+        o.settings(),
+        stop,
+    )
+    .await;
     let wall_s = started.elapsed().as_secs_f64();
     let simulated_s = tether_drivers::Clock::now(&lclock).as_secs_f64();
 
-    // Wind down on every path. Let the simulators take every frame the host sent before
-    // they stop (a lock-step simulator finishes the frame it took before it looks at the
-    // stop signal), so the traffic, and with it metrics.json, ends the same way every run.
-    for _ in 0..2000 {
-        let done = |ep: &VirtualEndpoint, finished: bool| ep.queued() == 0 || finished;
-        if done(&lsim_ep, lsim.is_finished()) && done(&fsim_ep, fsim.is_finished()) {
-            break;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(1)).await;
-    }
-    let _ = stop_tx.send(true);
+    // Wind down on every path: each simulator takes every frame the host sent and sends
+    // what its physics queued, so the traffic, and with it metrics.json, ends the same way
+    // every run; then the logs are closed.
     let mut errors = Vec::new();
     let mut sims = Vec::new();
     let mut sim_figures = Vec::new();
     for (s, fig) in [
-        sim_outcome("leader", lsim.await),
-        sim_outcome("follower", fsim.await),
+        sim_outcome("leader", lbus.finish()),
+        sim_outcome("follower", fbus.finish()),
     ] {
         errors.extend(s.error.clone());
         sim_figures.extend(fig.map(|f| (s.rig.clone(), f)));
         sims.push(s);
     }
-    let _ = log_stop_tx.send(true);
     let mut logs = Vec::new();
-    for (file, joined) in [
-        ("bus-leader.log", llog.await),
-        ("bus-follower.log", flog.await),
-    ] {
-        match joined {
-            Ok(Ok(lines)) => logs.push(FileRecord {
+    for (file, log) in [("bus-leader.log", &llog), ("bus-follower.log", &flog)] {
+        match log.finish() {
+            Ok(lines) => logs.push(FileRecord {
                 file: file.into(),
                 lines,
             }),
-            Ok(Err(e)) => errors.push(format!("{file}: {e}")),
-            Err(e) => errors.push(join_error(&format!("the writer of {file}"), e)),
+            Err(e) => errors.push(format!("{file}: {e}")),
         }
     }
     // The simulators' failures are root causes (a dead simulator stalls the host): first.
@@ -558,17 +461,13 @@ pub async fn demo(
         simulated_s,
         wall_s,
         real_time_factor: simulated_s / wall_s.max(1e-9),
-        physics_worker: physics_worker.is_some(),
     });
     if let Some(report) = report {
-        let bus_fig = |name: &str, bus: &VirtualBus, log: RecordStats| {
-            let s = bus.stats();
-            BusFigures {
-                rig: name.into(),
-                frames: s.tx_frames,
-                nominal_bits: s.tx_bits.nominal,
-                log,
-            }
+        let bus_fig = |name: &str, s: tether_drivers::BusStats, log: RecordStats| BusFigures {
+            rig: name.into(),
+            frames: s.tx_frames,
+            nominal_bits: s.tx_bits.nominal,
+            log,
         };
         let log_of = |k: usize| summary.bus_logs.get(k).map(|f| f.lines).unwrap_or_default();
         let metrics = RunMetrics {
@@ -576,8 +475,8 @@ pub async fn demo(
             pacing: "lock-step",
             simulators: sim_figures,
             buses: vec![
-                bus_fig("leader", &lbus, log_of(0)),
-                bus_fig("follower", &fbus, log_of(1)),
+                bus_fig("leader", lbus.wire_stats(), log_of(0)),
+                bus_fig("follower", fbus.wire_stats(), log_of(1)),
             ],
             bus_budget: budget,
             experiment: report,
@@ -586,13 +485,8 @@ pub async fn demo(
         experiment::write_metrics(&out.join("timing.json"), &metrics.experiment.timing)
             .map_err(Failure::Run)?;
         print_summary(&metrics.experiment, &metrics.simulators, &out);
-        let threads = if physics_worker.is_some() {
-            "the follower's physics on a worker thread"
-        } else {
-            "one thread"
-        };
         println!(
-            "simulated {simulated_s:.1} s in {wall_s:.2} s wall: {:.1}x real time, {threads} (summary.json `speed`)",
+            "simulated {simulated_s:.1} s in {wall_s:.2} s wall: {:.1}x real time, one thread (summary.json `speed`)",
             simulated_s / wall_s.max(1e-9)
         );
     }
@@ -619,6 +513,7 @@ fn print_summary(report: &ExperimentReport, sims: &[(String, SimFigures)], out: 
     );
 }
 
+mod timing_report;
 /// `tether run`: the experiment over SocketCAN or UDP multicast. It writes what `demo`
 /// writes, in the same layout; its bus logs hold the host's view of each bus (what it sent
 /// and received).
@@ -722,6 +617,7 @@ pub async fn run(
         experiment::write_metrics(&out.join("timing.json"), &metrics.experiment.timing)
             .map_err(Failure::Run)?;
         print_summary(&metrics.experiment, &[], &out);
+        timing_report::print(&metrics.experiment.timing);
     }
     report_outcome(&summary, &out)
 }

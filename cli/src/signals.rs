@@ -10,6 +10,7 @@ use std::sync::Arc;
 static RECEIVED: AtomicU8 = AtomicU8::new(0);
 
 const SIGINT: u8 = 2;
+#[cfg(test)]
 const SIGTERM: u8 = 15;
 
 fn received(number: u8, stop: &AtomicBool) {
@@ -19,28 +20,30 @@ fn received(number: u8, stop: &AtomicBool) {
     tracing::info!(signal = number, "signal received: stopping");
 }
 
-/// Spawn the handlers on the current tokio runtime; they set `stop`.
+/// Handle both signals on a thread of their own, which sets `stop`: the in-process demo
+/// runs its whole experiment inside one poll of its future, so a handler that needs the
+/// async runtime to be polled would never run.
 pub fn install(stop: &Arc<AtomicBool>) {
-    {
-        let stop = stop.clone();
-        tokio::spawn(async move {
-            if tokio::signal::ctrl_c().await.is_ok() {
-                received(SIGINT, &stop);
+    let mut signals = match signal_hook::iterator::Signals::new([
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+    ]) {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::warn!("cannot install the SIGINT/SIGTERM handlers: {e}");
+            return;
+        }
+    };
+    let stop = stop.clone();
+    let spawned = std::thread::Builder::new()
+        .name("tether-signals".into())
+        .spawn(move || {
+            for number in signals.forever() {
+                received(u8::try_from(number).unwrap_or(SIGINT), &stop);
             }
         });
-    }
-    #[cfg(unix)]
-    {
-        let stop = stop.clone();
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::spawn(async move {
-                    term.recv().await;
-                    received(SIGTERM, &stop);
-                });
-            }
-            Err(e) => tracing::warn!("cannot install the SIGTERM handler: {e}"),
-        }
+    if let Err(e) = spawned {
+        tracing::warn!("cannot start the signal thread: {e}");
     }
 }
 

@@ -1,26 +1,22 @@
-//! The in-process demo's worker tasks: a lock-step simulator per rig and a candump logger
-//! per bus, each on a task of its own, and what each leaves when it ends (normally, with
-//! an error, or by a panic).
+//! The in-process demo's simulators and bus logs: how each rig's stepped simulator runs, a
+//! candump log per bus, and what a simulator leaves when it ends (normally, with an error,
+//! or by a panic).
 
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use anyhow::anyhow;
 use serde::Serialize;
-use tether_drivers::{CanBus, Clock as _, ManualClock, VirtualEndpoint};
 use tether_firmware_sim::sim::config::FaultPlan;
 use tether_firmware_sim::sim::limits::LimitReport;
+use tether_firmware_sim::sim::lockstep::{Events, LockStepOptions};
 use tether_firmware_sim::sim::rig::SimRig;
-use tether_firmware_sim::sim::runner::{self, Mode as SimMode, RunOptions, RunnerStats};
-use tether_firmware_sim::sim::worker::PhysicsWorker;
-use tether_hal::Instant;
+use tether_firmware_sim::sim::runner::RunnerStats;
+use tether_firmware_sim::sim::stepped::{FrameTap, SteppedOutcome};
 use tether_host::telemetry::{push_candump_line, RecordStats, Recorder};
-
-use crate::deferred::DeferredRecorder;
 use tether_models::plant::Plant;
 
-use crate::outcome::{join_error, SimSummary};
+use crate::outcome::SimSummary;
 
 /// Peak figures of a simulated rig, for metrics.json.
 #[derive(Clone, Debug, Serialize)]
@@ -67,12 +63,6 @@ pub fn figures<P: Plant>(sim: &SimRig<P>, runner: &RunnerStats) -> SimFigures {
     }
 }
 
-/// What a simulator task gives back: the rig, its traffic, how its run ended.
-/// The rig is boxed: a task's output is moved on every poll of its future, and a rig is
-/// kilobytes.
-pub type SimOutput<P> = (Box<SimRig<P>>, RunnerStats, Result<(), runner::SimError>);
-pub type SimTask<P> = tokio::task::JoinHandle<SimOutput<P>>;
-
 /// Where a test asks the demo to panic a worker (`--inject-panic`): the simulator of a
 /// rig, at a simulated time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -104,56 +94,16 @@ impl std::str::FromStr for PanicAt {
     }
 }
 
-/// The lock-step runner of one rig on its endpoint, with the sim file's frame loss; it
-/// panics at `panic_at` (simulated time) when a test asks. With a `worker`, the rig's
-/// physics runs there between SYNCs (same frames, bit for bit).
-#[allow(clippy::too_many_arguments)] // one call site per rig
-pub fn spawn_sim<P: Plant + Send + 'static>(
-    rig: SimRig<P>,
-    endpoint: Arc<VirtualEndpoint>,
-    clock: ManualClock,
-    faults: &FaultPlan,
-    panic_at: Option<f64>,
-    stop: tokio::sync::watch::Receiver<bool>,
-    worker: Option<Arc<PhysicsWorker>>,
-) -> SimTask<P> {
-    let (drop_rate, drop_seed) = (faults.drop_rate, faults.drop_seed);
-    tokio::spawn(async move {
-        let mut opts = RunOptions::new(SimMode::LockStep);
-        opts.clock = Some(clock.clone());
-        opts.drop_rate = drop_rate;
-        opts.drop_seed = drop_seed;
-        // Both rigs and the host share this process: holding the physics' frames until the
-        // next SYNC keeps the frames the same whichever thread runs which rig's physics.
-        opts.events_at_next_sync = true;
-        let mut stop = stop;
-        let injected = async move {
-            let Some(t) = panic_at else {
-                return std::future::pending().await;
-            };
-            while clock.now() < Instant::from_secs_f64(t) {
-                tokio::time::sleep(std::time::Duration::from_millis(1)).await;
-            }
-            panic!("injected panic (--inject-panic) at {t} s of simulated time");
-        };
-        let until_stopped = async move {
-            tokio::select! {
-                _ = stop.wait_for(|s| *s) => {}
-                () = injected => {}
-            }
-        };
-        let mut rig = Box::new(rig);
-        match worker {
-            Some(w) => {
-                runner::run_on_worker(rig, endpoint.clone(), &mut opts, until_stopped, &w).await
-            }
-            None => {
-                let (stats, r) =
-                    runner::run_with_stats(&mut rig, &*endpoint, &mut opts, until_stopped).await;
-                (rig, stats, r)
-            }
-        }
-    })
+/// How a rig's in-process simulator runs: lock-step, what the physics queues sent at the
+/// next SYNC (the frames then depend on the frames received alone), and the sim file's
+/// frame loss.
+pub fn lock_step_options(faults: &FaultPlan) -> LockStepOptions {
+    LockStepOptions {
+        events: Events::AtNextSync,
+        fallback_period: None,
+        drop_rate: faults.drop_rate,
+        drop_seed: faults.drop_seed,
+    }
 }
 
 fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
@@ -177,130 +127,51 @@ fn log_frame(rec: &mut Recorder, iface: &str, rx: &tether_drivers::Received) {
     });
 }
 
-/// Frames of one bus taken off its log endpoint and written, piece by piece.
-struct LogDrain {
-    endpoint: VirtualEndpoint,
+/// A bus log in candump format, written as the frames go by ([`BusLog::tap`]).
+pub struct BusLog {
+    recorder: Arc<Mutex<Recorder>>,
     iface: &'static str,
-    /// Frames the queued pieces will take at most: what the endpoint holds beyond this
-    /// needs new pieces.
-    claimed: AtomicUsize,
-    /// The bus failed (not a transient error): the message.
-    failed: Mutex<Option<String>>,
 }
 
-impl LogDrain {
-    /// Up to [`LOG_PIECE_FRAMES`] frames from the endpoint into the log.
-    fn piece(&self, rec: &mut Recorder) {
-        // The claim goes even if writing panics: else the last frames would never get a
-        // piece and the logger would wait for them for ever (the panic is raised at finish).
-        struct Release<'a>(&'a AtomicUsize);
-        impl Drop for Release<'_> {
-            fn drop(&mut self) {
-                self.0.fetch_sub(LOG_PIECE_FRAMES, Ordering::AcqRel);
-            }
-        }
-        let _release = Release(&self.claimed);
-        for _ in 0..LOG_PIECE_FRAMES {
-            match self.endpoint.try_recv() {
-                Ok(Some(rx)) => log_frame(rec, self.iface, &rx),
-                Ok(None) => break,
-                Err(e) if e.is_transient() => {}
-                // What was received before the failure is written.
-                Err(e) => {
-                    self.failed
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .get_or_insert(e.to_string());
-                    break;
-                }
-            }
-        }
+fn lock(m: &Mutex<Recorder>) -> std::sync::MutexGuard<'_, Recorder> {
+    // A panic while a line was recorded leaves the recorder as it was between two lines.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl BusLog {
+    /// Create (truncate) `path`; lines name the interface `iface`.
+    pub fn create(path: &Path, iface: &'static str) -> anyhow::Result<Self> {
+        let rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
+        Ok(BusLog {
+            recorder: Arc::new(Mutex::new(rec)),
+            iface,
+        })
     }
 
-    fn failure(&self) -> Option<String> {
-        self.failed
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .clone()
+    /// What the bus calls for every frame.
+    pub fn tap(&self) -> FrameTap {
+        let (rec, iface) = (self.recorder.clone(), self.iface);
+        Box::new(move |rx| log_frame(&mut lock(&rec), iface, rx))
+    }
+
+    /// Flush and close the file: its lines and drops.
+    pub fn finish(&self) -> Result<RecordStats, String> {
+        lock(&self.recorder).finish().map_err(|e| e.to_string())
     }
 }
 
-/// Frames a piece of log work takes: a physics job that comes while a piece runs waits for
-/// it, so a piece is a few microseconds.
-const LOG_PIECE_FRAMES: usize = 8;
-
-/// A task that writes every frame of `endpoint` to `path` in candump format until `stop`
-/// is set and the queue is empty. It polls instead of awaiting `recv`, so that stopping
-/// never cancels a receive: the stop is only given after every sender finished. The frames
-/// are taken and written in pieces of [`LOG_PIECE_FRAMES`], in order: with a `formatter`,
-/// as background work there (this task only counts what is queued), else on this task.
-pub fn spawn_logger(
-    endpoint: VirtualEndpoint,
-    iface: &'static str,
-    path: &Path,
-    stop: tokio::sync::watch::Receiver<bool>,
-    formatter: Option<Arc<PhysicsWorker>>,
-) -> anyhow::Result<tokio::task::JoinHandle<Result<RecordStats, String>>> {
-    let rec = Recorder::create(path, &[], 1 << 18).map_err(|e| anyhow!("{e}"))?;
-    let rec = DeferredRecorder::new(rec, formatter);
-    let drain = Arc::new(LogDrain {
-        endpoint,
-        iface,
-        claimed: AtomicUsize::new(0),
-        failed: Mutex::new(None),
-    });
-    Ok(tokio::spawn(async move {
-        loop {
-            let queued = drain.endpoint.queued();
-            let unclaimed = queued.saturating_sub(drain.claimed.load(Ordering::Acquire));
-            for _ in 0..unclaimed.div_ceil(LOG_PIECE_FRAMES) {
-                drain.claimed.fetch_add(LOG_PIECE_FRAMES, Ordering::AcqRel);
-                let d = drain.clone();
-                rec.write(move |r| d.piece(r));
-            }
-            if drain.failure().is_some() || (queued == 0 && *stop.borrow()) {
-                break;
-            }
-            tokio::time::sleep(std::time::Duration::from_micros(200)).await;
-        }
-        // The pieces still queued take the last frames.
-        let finished = rec.finish();
-        if let Some(e) = drain.failure() {
-            return Err(e);
-        }
-        // Frames the endpoint's queue could not hold never reached the log: dropped too.
-        let overflowed = drain.endpoint.stats().rx_overflows;
-        finished
-            .map(|s| RecordStats {
-                dropped: s.dropped + overflowed,
-                ..s
-            })
-            .map_err(|e| e.to_string())
-    }))
-}
-
-/// What a simulator task left: its traffic and error, and its figures if it did not die.
-pub fn sim_outcome<P: Plant>(
-    name: &str,
-    joined: Result<SimOutput<P>, tokio::task::JoinError>,
-) -> (SimSummary, Option<SimFigures>) {
-    let mut s = SimSummary {
+/// What a simulator left: its traffic and error, and its figures if it did not die.
+pub fn sim_outcome<P: Plant>(name: &str, o: SteppedOutcome<P>) -> (SimSummary, Option<SimFigures>) {
+    let stats = o.stats;
+    let s = SimSummary {
         rig: name.into(),
-        ..SimSummary::default()
+        frames_in: stats.frames_in,
+        frames_out: stats.frames_out,
+        dropped_in: stats.dropped_in,
+        dropped_out: stats.dropped_out,
+        bus_errors: stats.bus_errors,
+        error: o.result.err().map(|e| format!("the {name} simulator {e}")),
     };
-    match joined {
-        Ok((rig, stats, r)) => {
-            s.frames_in = stats.frames_in;
-            s.frames_out = stats.frames_out;
-            s.dropped_in = stats.dropped_in;
-            s.dropped_out = stats.dropped_out;
-            s.bus_errors = stats.bus_errors;
-            s.error = r.err().map(|e| format!("{name} simulator: {e}"));
-            (s, Some(figures(rig.as_ref(), &stats)))
-        }
-        Err(e) => {
-            s.error = Some(join_error(&format!("the {name} simulator"), e));
-            (s, None)
-        }
-    }
+    let figures = o.rig.map(|rig| figures(&rig, &stats));
+    (s, figures)
 }

@@ -155,18 +155,10 @@ fn a_fault_stop_is_exit_1_naming_bus_and_node_with_outputs_flushed() {
 }
 
 #[test]
-fn a_follower_simulator_panicking_on_the_physics_worker_is_caught_too() {
-    // The follower's runner on the physics worker (whether its job chains SYNCs here
-    // depends on timing; `a_worker_taking_sync_after_sync_still_looks_at_its_stop` in
-    // firmware-sim covers that part).
+fn a_panicking_follower_simulator_is_caught_too() {
     let s = Setup::new(|c| c.to_string());
     let mut args = s.demo_args();
-    args.extend([
-        "--physics-worker",
-        "on",
-        "--inject-panic",
-        "follower-sim@0.5",
-    ]);
+    args.extend(["--inject-panic", "follower-sim@0.5"]);
     let out = run_tether(&args);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");

@@ -120,6 +120,13 @@ pub trait CanBus: Send + Sync {
 
     /// Whether CAN FD frames can be sent.
     fn supports_fd(&self) -> bool;
+
+    /// True when no frame can arrive until this end sends one: an in-memory lock-step peer
+    /// that has answered everything and whose answers were all read. A waiting host ends
+    /// its wait at once instead of at its time-out. Real transports never know that.
+    fn settled(&self) -> bool {
+        false
+    }
 }
 
 impl<T: CanBus + ?Sized> CanBus for &T {
@@ -150,6 +157,9 @@ impl<T: CanBus + ?Sized> CanBus for &T {
     fn supports_fd(&self) -> bool {
         (**self).supports_fd()
     }
+    fn settled(&self) -> bool {
+        (**self).settled()
+    }
 }
 
 impl<T: CanBus + ?Sized> CanBus for Arc<T> {
@@ -179,6 +189,9 @@ impl<T: CanBus + ?Sized> CanBus for Arc<T> {
     }
     fn supports_fd(&self) -> bool {
         (**self).supports_fd()
+    }
+    fn settled(&self) -> bool {
+        (**self).settled()
     }
 }
 

@@ -12,7 +12,9 @@ use tether_canopen::sdo::{ObjectAddr, SdoClientEvent};
 use tether_drivers::{CanAnyFrame, CanBus, Clock, ManualClock, VirtualBus, VirtualEndpoint};
 use tether_firmware_sim::sim::config::{BuiltRig, RigKind, SimRigConfig};
 use tether_firmware_sim::sim::inprocess;
+use tether_firmware_sim::sim::lockstep::{Events, LockStepOptions};
 use tether_firmware_sim::sim::runner::{self, Mode, RunOptions, SimError, SimReport};
+use tether_firmware_sim::sim::stepped::SteppedBus;
 use tether_hal::can::{standard_raw, Frame};
 use tether_hal::time::Duration;
 use tether_hal::Instant;
@@ -25,16 +27,16 @@ fn raw_id(f: &CanAnyFrame) -> u16 {
 }
 
 /// The scripted host: a CANopen master on an endpoint, logging what it receives.
-struct Host {
-    ep: VirtualEndpoint,
+struct Host<B: CanBus = VirtualEndpoint> {
+    ep: B,
     master: Master<8>,
     clock: ManualClock,
     log: Vec<(u16, Vec<u8>)>,
     events: Vec<MasterEvent>,
 }
 
-impl Host {
-    fn new(ep: VirtualEndpoint, clock: ManualClock) -> Self {
+impl<B: CanBus> Host<B> {
+    fn new(ep: B, clock: ManualClock) -> Self {
         let mut master = Master::new();
         for id in 1..=6 {
             master.add_node(node(id), None).unwrap();
@@ -147,7 +149,7 @@ enum Period {
 }
 
 /// Bring-up (0x1006 as `period` says), leg 2 in CSV at 700 rad/s, then `cycles` SYNCs.
-async fn script(host: &mut Host, period: Period, cycles: usize) {
+async fn script<B: CanBus>(host: &mut Host<B>, period: Period, cycles: usize) {
     host.boot_ups().await;
     if let Period::Od(period_us) = period {
         for id in 1..=6 {
@@ -179,20 +181,56 @@ fn scripted_run(period_us: u32, cycles: usize) -> (Vec<(u16, Vec<u8>)>, SimRepor
 /// Every frame on the bus, the host's too: id, data, time stamp in µs.
 type BusLog = Vec<(u16, Vec<u8>, u64)>;
 
-/// [`script`] with [`RunOptions::events_at_next_sync`], the runner a task on the host's
-/// thread (as in `tether demo`), its physics on a [`PhysicsWorker`] or inline. Also
-/// returns what a monitor on the bus saw.
+/// [`script`] with the physics' frames held until the next SYNC ([`Events::AtNextSync`]):
+/// the runner a task on the host's thread, or the rig stepped by the host itself behind a
+/// [`SteppedBus`] (as in `tether demo`). Also returns what a monitor on the bus saw.
 fn scripted_run_deferred(
-    worker: bool,
+    stepped: bool,
     period: Period,
     cycles: usize,
 ) -> (Vec<(u16, Vec<u8>)>, BusLog, SimReport) {
-    use std::sync::Arc;
+    use std::sync::{Arc, Mutex};
     use tether_drivers::virtual_bus::EndpointConfig;
-    use tether_firmware_sim::sim::worker::PhysicsWorker;
+    let fallback_period = match period {
+        Period::Fallback(us) => Some(std::time::Duration::from_micros(u64::from(us))),
+        Period::Od(_) => None,
+    };
+    let stamp = |rx: &tether_drivers::Received| {
+        (
+            raw_id(&rx.frame),
+            rx.frame.data().to_vec(),
+            rx.timestamp.as_nanos() / 1000,
+        )
+    };
+    if stepped {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let tap = {
+            let seen = seen.clone();
+            Box::new(move |rx: &tether_drivers::Received| seen.lock().unwrap().push(stamp(rx)))
+        };
+        let opts = LockStepOptions {
+            events: Events::AtNextSync,
+            fallback_period,
+            drop_rate: 0.0,
+            drop_seed: 1,
+        };
+        let bus = Arc::new(SteppedBus::new("leader", leader(), opts, Some(tap)));
+        let mut host = Host::new(bus.clone(), bus.clock());
+        rt().block_on(script(&mut host, period, cycles));
+        let outcome = bus.finish();
+        outcome.result.unwrap();
+        let rig = outcome.rig.expect("the rig did not panic");
+        let report = SimReport {
+            rig: rig.stats(),
+            runner: outcome.stats,
+            sim_time: rig.time(),
+        };
+        let seen = seen.lock().unwrap().clone();
+        return (host.log, seen, report);
+    }
     let clock = ManualClock::new(Instant::ZERO);
     let bus = VirtualBus::builder("leader").clock(clock.clone()).build();
-    let sim_ep = Arc::new(bus.endpoint("sim"));
+    let sim_ep = bus.endpoint("sim");
     let monitor = bus.endpoint_with(
         "monitor",
         EndpointConfig {
@@ -201,30 +239,18 @@ fn scripted_run_deferred(
         },
     );
     let mut host = Host::new(bus.endpoint("host"), clock.clone());
-    let worker = worker.then(|| Arc::new(PhysicsWorker::start("test-physics").unwrap()));
     let report = rt().block_on(async {
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
         let sim = tokio::spawn(async move {
             let mut opts = RunOptions::new(Mode::LockStep);
             opts.clock = Some(clock);
-            opts.events_at_next_sync = true;
-            if let Period::Fallback(us) = period {
-                opts.fallback_period = Some(std::time::Duration::from_micros(u64::from(us)));
-            }
+            opts.lock_step_events = Events::AtNextSync;
+            opts.fallback_period = fallback_period;
             let stop = async {
                 let _ = stop_rx.await;
             };
-            let (rig, stats, r) = match worker {
-                Some(w) => {
-                    runner::run_on_worker(Box::new(leader()), sim_ep, &mut opts, stop, &w).await
-                }
-                None => {
-                    let mut rig = Box::new(leader());
-                    let (stats, r) =
-                        runner::run_with_stats(&mut rig, &*sim_ep, &mut opts, stop).await;
-                    (rig, stats, r)
-                }
-            };
+            let mut rig = leader();
+            let (stats, r) = runner::run_with_stats(&mut rig, &sim_ep, &mut opts, stop).await;
             r.unwrap();
             SimReport {
                 rig: rig.stats(),
@@ -238,11 +264,7 @@ fn scripted_run_deferred(
     });
     let mut seen = Vec::new();
     while let Some(rx) = monitor.try_recv().unwrap() {
-        seen.push((
-            raw_id(&rx.frame),
-            rx.frame.data().to_vec(),
-            rx.timestamp.as_nanos() / 1000,
-        ));
+        seen.push(stamp(&rx));
     }
     assert_eq!(
         monitor.stats().rx_overflows,
@@ -278,7 +300,7 @@ fn events_at_the_next_sync_keep_what_the_host_reads_and_fix_the_bus_order() {
     let (host_default, report_default) = scripted_run(1000, 300);
     let (host_inline, bus_inline, report_inline) =
         scripted_run_deferred(false, Period::Od(1000), 300);
-    let (host_worker, bus_worker, report_worker) =
+    let (host_stepped, bus_stepped, report_stepped) =
         scripted_run_deferred(true, Period::Od(1000), 300);
     // The host reads the same frames in the same order: it stops reading once a cycle's
     // TPDOs are in, so the physics' frames waited for the next cycle anyway.
@@ -287,10 +309,11 @@ fn events_at_the_next_sync_keep_what_the_host_reads_and_fix_the_bus_order() {
         report_inline.rig, report_default.rig,
         "same physics, bit for bit"
     );
-    // Inline or on the worker: the same bus, frame for frame and stamp for stamp.
-    assert_eq!(host_worker, host_inline);
-    assert_eq!(bus_worker, bus_inline);
-    assert_eq!(report_worker, report_inline);
+    // A runner task or stepped by the host: the same bus, frame for frame and stamp for
+    // stamp.
+    assert_eq!(host_stepped, host_inline);
+    assert_eq!(bus_stepped, bus_inline);
+    assert_eq!(report_stepped, report_inline);
     // Every heartbeat and EMCY is sent just after a SYNC (behind the held frames before
     // it), stamped with the SYNC's time, before that SYNC's TPDOs: never between the
     // host's RPDOs and its SYNC, which is where the race was.
@@ -347,9 +370,9 @@ fn a_period_off_the_physics_step_stamps_frames_where_the_rig_is() {
     // library's fallback period can still be one.
     let step_us = (support::settings().physics_step_s * 1e6).round() as u64;
     let (_, bus_inline, report_inline) = scripted_run_deferred(false, Period::Fallback(1050), 100);
-    let (_, bus_worker, report_worker) = scripted_run_deferred(true, Period::Fallback(1050), 100);
-    assert_eq!(bus_worker, bus_inline);
-    assert_eq!(report_worker, report_inline);
+    let (_, bus_stepped, report_stepped) = scripted_run_deferred(true, Period::Fallback(1050), 100);
+    assert_eq!(bus_stepped, bus_inline);
+    assert_eq!(report_stepped, report_inline);
     assert!(bus_inline.windows(2).all(|w| w[0].2 <= w[1].2), "monotonic");
     let syncs: Vec<u64> = bus_inline
         .iter()
@@ -368,70 +391,6 @@ fn a_period_off_the_physics_step_stamps_frames_where_the_rig_is() {
         "{:?}",
         &syncs[..8]
     );
-}
-
-#[test]
-fn a_worker_taking_sync_after_sync_still_looks_at_its_stop() {
-    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-    use std::sync::Arc;
-    use tether_firmware_sim::sim::worker::PhysicsWorker;
-    // Fifty SYNCs queued before the runner starts: after each SYNC's physics the worker
-    // finds the next one queued and takes it, so the loop never sees an empty queue. It
-    // must look at `stop` between them all the same (an injected failure waits there).
-    struct CountedStop {
-        polls: Arc<AtomicUsize>,
-        done: Arc<AtomicBool>,
-    }
-    impl std::future::Future for CountedStop {
-        type Output = ();
-        fn poll(
-            self: std::pin::Pin<&mut Self>,
-            cx: &mut std::task::Context<'_>,
-        ) -> std::task::Poll<()> {
-            self.polls.fetch_add(1, Ordering::Relaxed);
-            if self.done.load(Ordering::Relaxed) {
-                return std::task::Poll::Ready(());
-            }
-            cx.waker().wake_by_ref();
-            std::task::Poll::Pending
-        }
-    }
-    let clock = ManualClock::new(Instant::ZERO);
-    let bus = VirtualBus::builder("leader").clock(clock.clone()).build();
-    let sim_ep = Arc::new(bus.endpoint("sim"));
-    let host_ep = bus.endpoint("host");
-    let sync = CanAnyFrame::new(tether_hal::can::StandardId::new(0x080).unwrap(), &[]).unwrap();
-    for _ in 0..50 {
-        host_ep.try_send(&sync).unwrap();
-    }
-    let (polls, done) = (
-        Arc::new(AtomicUsize::new(0)),
-        Arc::new(AtomicBool::new(false)),
-    );
-    let stop = CountedStop {
-        polls: polls.clone(),
-        done: done.clone(),
-    };
-    let worker = PhysicsWorker::start("test-physics").unwrap();
-    let mut opts = RunOptions::new(Mode::LockStep);
-    opts.clock = Some(clock.clone());
-    opts.fallback_period = Some(Duration::from_millis(1));
-    let (rig, stats) = rt().block_on(async {
-        let run = runner::run_on_worker(Box::new(leader()), sim_ep, &mut opts, stop, &worker);
-        let stopper = async {
-            while clock.now() < Instant::from_micros(50_000) {
-                tokio::task::yield_now().await;
-            }
-            done.store(true, Ordering::Relaxed);
-        };
-        let ((rig, stats, r), ()) = tokio::join!(run, stopper);
-        r.unwrap();
-        (rig, stats)
-    });
-    assert_eq!(stats.syncs, 50);
-    assert_eq!(rig.time(), Instant::from_micros(50_000));
-    let polls = polls.load(Ordering::Relaxed);
-    assert!(polls >= 49, "stop looked at {polls} times in 50 SYNCs");
 }
 
 #[test]

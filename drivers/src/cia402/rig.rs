@@ -228,6 +228,10 @@ impl<B: CanBus> Cia402Rig<B> {
     /// skipped; a bus-off is returned).
     pub(crate) async fn recv_until(&mut self, until: TokioInstant) -> Result<Wake, BusError> {
         loop {
+            if self.bus.settled() {
+                // An in-memory lock-step peer said all it will say: waiting longer is idle.
+                return Ok(Wake::Timeout);
+            }
             let r = tokio::select! {
                 biased;
                 r = self.bus.recv() => r,

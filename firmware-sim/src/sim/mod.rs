@@ -4,15 +4,17 @@
 //! - [`peripherals`]: PWM, pins, encoder, current and supply sense as plain registers;
 //! - [`rig`]: [`rig::SimRig`], sans-I/O: frames, time and faults in, frames out;
 //! - [`config`]: the sim rig descriptions (`rigs/*-sim.toml`);
+//! - [`lockstep`]: the simulator's side of lock-step pacing, sans-I/O;
 //! - [`runner`]: lock-step and real-time runners over any `tether_drivers::CanBus`;
+//! - [`stepped`]: a rig behind an in-memory bus, stepped by the host that uses it;
 //! - [`limits`]: how long each axis ran at its drive's limits and above its ratings;
 //! - [`inprocess`]: a rig on an in-process bus endpoint, on its own thread;
-//! - [`worker`]: a spinning worker thread that runs a rig's physics between SYNCs.
 
 pub mod config;
 pub mod inprocess;
 pub mod limits;
+pub mod lockstep;
 pub mod peripherals;
 pub mod rig;
 pub mod runner;
-pub mod worker;
+pub mod stepped;

@@ -3,19 +3,12 @@
 //! Two modes, one loop shape (receive a frame, hand it to the rig, send what the drives
 //! queued), differing only in what moves simulated time:
 //!
-//! - [`Mode::LockStep`]: time moves **only on SYNC**. A SYNC frame at simulated time `t`
-//!   is handed to the rig (drives apply their RPDOs and queue their TPDOs), everything
-//!   queued is sent, then the rig runs to `t + period` and what it queued meanwhile
-//!   (heartbeats, EMCYs, event TPDOs) is sent. Other frames are handled at the current
-//!   simulated time. `period` is the communication cycle period 0x1006 of the first live
-//!   drive (the host writes it at bring-up), else [`RunOptions::fallback_period`], else the
-//!   run stops with [`SimError::NoPeriod`]. The output is a function of the input frame
-//!   sequence alone: same frames in, same frames out, bit for bit. Note that nothing
-//!   happens on the sim side between SYNCs — a host that expects heartbeats before it
-//!   starts SYNC must not use lock-step. With [`RunOptions::events_at_next_sync`] what
-//!   the physics queues waits for the next SYNC: the frames on the bus and their order
-//!   then depend on the frames received alone, never on how long the physics took, which
-//!   lets [`run_on_worker`] run the physics on another thread while the host computes.
+//! - [`Mode::LockStep`]: time moves **only on SYNC**: the [`LockStep`] state machine (see
+//!   [`super::lockstep`]) with this bus around it. The output is a function of the input
+//!   frame sequence alone: same frames in, same frames out, bit for bit. Nothing happens on
+//!   the sim side between SYNCs — a host that expects heartbeats before it starts SYNC
+//!   must not use lock-step. A host in the same process steps a rig itself instead
+//!   ([`super::stepped`]).
 //! - [`Mode::RealTime`]: simulated time follows the wall clock (tokio's clock, so paused
 //!   test runtimes work too). Every [`RunOptions::slice`] the rig runs up to now; a frame
 //!   that arrives is handled after running the rig up to its arrival. After each slice the
@@ -24,25 +17,24 @@
 //!   second), above [`RunOptions::max_lag`] the run fails with [`SimError::FellBehind`].
 //!
 //! Fault injection on the wire: [`RunOptions::drop_rate`] drops frames at a seeded rate in
-//! both directions (each direction its own deterministic generator), counted in
-//! [`RunnerStats`]. Per-axis faults live in the rig ([`SimRig::schedule_fault`]).
+//! both directions (each direction its own deterministic generator, [`Drops`]), counted
+//! in [`RunnerStats`]. Per-axis faults live in the rig ([`SimRig::schedule_fault`]).
 //!
 //! [`run`] boots the drives first (boot-up messages go out), then serves until `stop`
 //! completes or the bus fails.
 
 use std::future::Future;
 use std::pin::pin;
-use std::sync::Arc;
 
 use tether_drivers::{BusError, CanAnyFrame, CanBus, ManualClock};
-use tether_hal::can::Frame;
-use tether_hal::can::Id;
 use tether_hal::time::Duration;
 use tether_hal::Instant;
 use tether_models::plant::Plant;
 
+use super::lockstep::{
+    is_sync, Drops, Events, LockStep, LockStepOptions, Outgoing, DROP_OUT_SEED_XOR,
+};
 use super::rig::{RigStats, SimRig};
-use super::worker::{Job, PhysicsWorker};
 
 /// What moves simulated time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -113,19 +105,9 @@ pub struct RunOptions {
     pub clock: Option<ManualClock>,
     /// Where [`RunnerEvent`]s go (`None`: nowhere).
     pub events: Option<EventSink>,
-    /// Lock-step: what the physics queues between two SYNCs (heartbeats, EMCYs, event
-    /// TPDOs) is sent when the next SYNC arrives, just before that SYNC's answer (or
-    /// before the rig's reply to any other frame, or when the run stops), instead of as
-    /// soon as the physics has run. The SYNC's answer (the TPDOs sampled at it) still goes
-    /// out at once, before the physics runs, so the host computes meanwhile. For rigs and a
-    /// host in one process: a host that answers a SYNC's TPDOs with its RPDOs and the next
-    /// SYNC can no longer race the physics' frames, so the frames and their order depend
-    /// on the frames received alone, whichever thread runs which physics
-    /// ([`run_on_worker`]). Those frames reach the host one SYNC later, still before the
-    /// next answer and with the same time stamps; a lock-step host reads them there
-    /// anyway, because it stops reading once a cycle's answers are in. Off by default:
-    /// across processes there is no race to remove.
-    pub events_at_next_sync: bool,
+    /// Lock-step: when what the physics queues between two SYNCs (heartbeats, EMCYs,
+    /// event TPDOs) goes out ([`Events`]); [`Events::AtOnce`] by default.
+    pub lock_step_events: Events,
 }
 
 impl RunOptions {
@@ -142,7 +124,7 @@ impl RunOptions {
             max_lag: None,
             clock: None,
             events: None,
-            events_at_next_sync: false,
+            lock_step_events: Events::AtOnce,
         }
     }
 }
@@ -253,242 +235,44 @@ pub enum SimError {
     Thread(String),
 }
 
-/// SplitMix64: a tiny deterministic generator for the drop decisions.
-#[derive(Clone, Copy, Debug)]
-struct Drops {
-    state: u64,
-    rate: f64,
-}
-
-impl Drops {
-    fn new(rate: f64, seed: u64) -> Self {
-        let rate = if rate.is_nan() {
-            0.0
-        } else {
-            rate.clamp(0.0, 1.0)
-        };
-        Drops { state: seed, rate }
-    }
-
-    fn drop_next(&mut self) -> bool {
-        if self.rate <= 0.0 {
-            return false;
-        }
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 11) as f64 * (1.0 / (1u64 << 53) as f64)) < self.rate
-    }
-}
-
-/// Where the rig is while a loop runs.
-enum Home<'a, P: Plant> {
-    /// The caller's.
-    Borrowed(&'a mut SimRig<P>),
-    /// Boxed, so that it can go to a physics worker and come back; `None` only while it is
-    /// there, and then the loop awaits it and does nothing else.
-    Boxed(Option<Box<SimRig<P>>>),
-}
-
-const AWAY: &str = "the rig is away only while the loop awaits the physics worker";
-
-/// Hands a boxed rig and its physics up to an instant to a worker; gives both back (or
-/// the job's panic).
-type Offload<'a, P> = Box<
-    dyn Fn(Box<SimRig<P>>, Physics, Instant) -> Job<(Box<SimRig<P>>, Physics)> + Send + Sync + 'a,
->;
-
 struct Loop<'a, P: Plant, B: CanBus> {
-    home: Home<'a, P>,
-    offload: Option<Offload<'a, P>>,
+    rig: &'a mut SimRig<P>,
     bus: &'a B,
     opts: &'a mut RunOptions,
+    /// Real time: the traffic (lock-step keeps its own in [`LockStep`]).
     stats: RunnerStats,
     drop_in: Drops,
     drop_out: Drops,
     last_warning: Option<tokio::time::Instant>,
-    /// [`RunOptions::events_at_next_sync`]: the frames of the last physics run, not sent yet.
-    held: Physics,
-    /// A SYNC's answer, sent at once (a buffer kept for its capacity).
-    answer: Vec<CanAnyFrame>,
-    /// A SYNC the physics worker took and handed to the rig, with the time it runs to:
-    /// [`Loop::lock_step`] goes on with it.
-    taken_sync: Option<Instant>,
 }
 
-/// A rig's physics from one SYNC to the next with [`RunOptions::events_at_next_sync`]:
-/// what it queued (heartbeats, EMCYs, event TPDOs) is kept until the next SYNC. Travels
-/// with the rig to the worker and back; there, the frames the host sent meanwhile are
-/// handled as well ([`Physics::take_frames`]).
-#[derive(Debug, Default)]
-struct Physics {
-    queued: Vec<CanAnyFrame>,
-    /// Where taking frames stopped.
-    taken: Taken,
-    /// Frames taken off the bus, and transient bus errors skipped, by [`Physics::take_frames`].
-    frames_in: u64,
-    bus_errors: u64,
-}
-
-/// Where [`Physics::take_frames`] stopped.
-#[derive(Debug, Default)]
-enum Taken {
-    /// At an empty queue: the loop receives what comes next.
-    #[default]
-    Nothing,
-    /// After a SYNC: its answer waits in the rig's queue.
-    Sync,
-    /// After a frame the rig replied to: the reply's first frame (the rest wait in the
-    /// rig's queue).
-    Reply(CanAnyFrame),
-    /// The bus failed.
-    Failed(BusError),
-}
-
-fn is_sync<P: Plant>(rig: &SimRig<P>, f: &CanAnyFrame) -> bool {
-    matches!(f.id(), Id::Standard(s) if s.as_raw() == rig.sync_cob_id())
-        && !f.is_remote_frame()
-        && f.dlc() <= 1
-}
-
-impl Physics {
-    fn run<P: Plant>(&mut self, rig: &mut SimRig<P>, until: Instant) {
-        rig.advance_to(until);
-        self.queued
-            .extend(std::iter::from_fn(|| rig.poll_transmit::<CanAnyFrame>()));
-    }
-
-    /// On the worker, after the physics: hand the rig the frames queued meanwhile (the
-    /// host's RPDOs and next SYNC), up to and including the next SYNC or the first frame
-    /// the rig replies to, and leave the sending to the loop. The rig sees the same frames
-    /// in the same order as when the loop hands them over, and the loop sends the same
-    /// frames in the same order; only the work of handling them moves off the loop's
-    /// thread, where the host and the other rig wait for it.
-    fn take_frames<P: Plant, B: CanBus>(&mut self, rig: &mut SimRig<P>, bus: &B) {
-        self.taken = Taken::Nothing;
-        loop {
-            let f = match bus.try_recv() {
-                Ok(Some(rx)) => rx.frame,
-                Ok(None) => return,
-                Err(e) if e.is_transient() => {
-                    self.bus_errors += 1;
-                    continue;
-                }
-                Err(e) => {
-                    self.taken = Taken::Failed(e);
-                    return;
-                }
-            };
-            self.frames_in += 1;
-            let sync = is_sync(rig, &f);
-            rig.handle_frame(&f);
-            if sync {
-                self.taken = Taken::Sync;
-                return;
-            }
-            if let Some(first) = rig.poll_transmit::<CanAnyFrame>() {
-                self.taken = Taken::Reply(first);
-                return;
-            }
+/// Send a lock-step answer, each frame stamped with its bus time on the in-process bus;
+/// then the clock is where the state machine's bus time is.
+async fn send_out<B: CanBus>(
+    bus: &B,
+    clock: Option<&ManualClock>,
+    ls: &mut LockStep,
+    out: &mut Vec<Outgoing>,
+) -> Result<(), SimError> {
+    for o in out.drain(..) {
+        if let Some(c) = clock {
+            c.set(o.at);
+        }
+        match bus.send(&o.frame).await {
+            Ok(()) => {}
+            Err(e) if e.is_transient() => ls.count_unsent(),
+            Err(e) => return Err(e.into()),
         }
     }
-}
-
-/// Pending once (re-scheduled at once, behind the tasks already ready), then ready. Not
-/// `tokio::task::yield_now`: that defers the task until after the runtime has polled its
-/// I/O driver, a system call per SYNC.
-struct YieldOnce(bool);
-
-impl Future for YieldOnce {
-    type Output = ();
-    fn poll(
-        mut self: std::pin::Pin<&mut Self>,
-        cx: &mut std::task::Context<'_>,
-    ) -> std::task::Poll<()> {
-        if self.0 {
-            return std::task::Poll::Ready(());
-        }
-        self.0 = true;
-        cx.waker().wake_by_ref();
-        std::task::Poll::Pending
+    if let Some(c) = clock {
+        c.set(ls.bus_time());
     }
+    Ok(())
 }
 
 impl<P: Plant, B: CanBus> Loop<'_, P, B> {
-    fn rig(&mut self) -> &mut SimRig<P> {
-        match &mut self.home {
-            Home::Borrowed(r) => r,
-            Home::Boxed(b) => b.as_mut().expect(AWAY),
-        }
-    }
-
-    fn rig_ref(&self) -> &SimRig<P> {
-        match &self.home {
-            Home::Borrowed(r) => r,
-            Home::Boxed(b) => b.as_ref().expect(AWAY),
-        }
-    }
-
-    /// The physics up to `until` ([`Physics`]): here, or on the physics worker while this
-    /// task yields (other tasks of this thread run meanwhile: the host, the other rig),
-    /// and there the frames queued meanwhile too.
-    async fn physics(&mut self, until: Instant) {
-        let mut held = std::mem::take(&mut self.held);
-        if let (Some(offload), Home::Boxed(slot)) = (&self.offload, &mut self.home) {
-            let rig = slot.take().expect(AWAY);
-            match offload(rig, held, until).await {
-                Ok((rig, done)) => {
-                    *slot = Some(rig);
-                    held = done;
-                }
-                // As if the physics had panicked here, as it does without a worker.
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        } else {
-            // A rig that hands its physics to a worker may be next in line: let it start.
-            YieldOnce(false).await;
-            held.run(self.rig(), until);
-        }
-        self.stats.frames_in += std::mem::take(&mut held.frames_in);
-        self.stats.bus_errors += std::mem::take(&mut held.bus_errors);
-        self.held = held;
-    }
-
-    /// [`RunOptions::events_at_next_sync`]: send what the last physics run queued, stamped
-    /// with the rig's time (the SYNC it ran to).
-    async fn send_held(&mut self) -> Result<(), SimError> {
-        if self.held.queued.is_empty() {
-            return Ok(());
-        }
-        self.stamp_at_rig_time();
-        let held = std::mem::take(&mut self.held.queued);
-        let (held, sent) = self.send_kept(held).await;
-        self.held.queued = held;
-        sent
-    }
-
-    /// Lock-step: what is sent next is stamped with the rig's time.
-    fn stamp_at_rig_time(&self) {
-        if let Some(c) = &self.opts.clock {
-            c.set(self.rig_ref().time());
-        }
-    }
-
-    /// Send a buffer's frames and hand the buffer back empty, for its capacity.
-    async fn send_kept(
-        &mut self,
-        mut frames: Vec<CanAnyFrame>,
-    ) -> (Vec<CanAnyFrame>, Result<(), SimError>) {
-        let sent = self.send_all(&frames).await;
-        frames.clear();
-        (frames, sent)
-    }
-
     async fn flush(&mut self) -> Result<(), SimError> {
-        self.stamp_at_rig_time();
-        while let Some(f) = self.rig().poll_transmit::<CanAnyFrame>() {
+        while let Some(f) = self.rig.poll_transmit::<CanAnyFrame>() {
             self.send(&f).await?;
         }
         Ok(())
@@ -505,10 +289,6 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
             Err(e) => return Err(e.into()),
         }
         Ok(())
-    }
-
-    fn is_sync(&self, f: &CanAnyFrame) -> bool {
-        is_sync(self.rig_ref(), f)
     }
 
     /// A received frame (or error): the frame to handle, if any survives.
@@ -533,147 +313,56 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         }
     }
 
-    async fn lock_step_frame(&mut self, f: CanAnyFrame) -> Result<(), SimError> {
-        let sync = self.is_sync(&f);
-        let deferred = self.opts.events_at_next_sync;
-        if deferred && sync {
-            self.send_held().await?;
-        }
-        self.rig().handle_frame(&f);
-        if !sync {
-            if let Some(first) = deferred.then(|| self.rig().poll_transmit()).flatten() {
-                return self.reply(first).await;
-            }
-            return self.flush().await;
-        }
-        let until = self.next_sync_time()?;
-        if !deferred {
-            self.flush().await?;
-            self.rig().advance_to(until);
-            return self.flush().await;
-        }
-        self.answer_and_run(until).await
-    }
-
-    /// A SYNC was handed to the rig: count it; when it runs to (the next SYNC's time).
-    fn next_sync_time(&mut self) -> Result<Instant, SimError> {
-        self.stats.syncs += 1;
-        // A SYNC does not change 0x1006: reading it before or after handing the SYNC over
-        // is the same.
-        let period = self
-            .rig_ref()
-            .communication_cycle_period()
-            .or(self.opts.fallback_period)
-            .ok_or_else(|| SimError::NoPeriod {
-                bus: self.bus.name().to_owned(),
-            })?;
-        Ok(self.rig_ref().time() + period)
-    }
-
-    /// [`RunOptions::events_at_next_sync`]: the rig replied to a frame other than a SYNC.
-    /// The reply follows what the rig queued before it.
-    async fn reply(&mut self, first: CanAnyFrame) -> Result<(), SimError> {
-        self.send_held().await?;
-        self.stamp_at_rig_time();
-        self.send(&first).await?;
-        self.flush().await
-    }
-
-    /// [`RunOptions::events_at_next_sync`], a SYNC handed to the rig: send its answer, run
-    /// the physics to `until`, and go on as the frames the worker took ask. A SYNC it took
-    /// is left in [`Loop::taken_sync`] for the loop, which looks at its stop first.
-    async fn answer_and_run(&mut self, until: Instant) -> Result<(), SimError> {
-        self.flush_answer(until).await?;
-        self.physics(until).await;
-        match std::mem::take(&mut self.held.taken) {
-            Taken::Nothing => Ok(()),
-            Taken::Failed(e) => Err(e.into()),
-            Taken::Reply(first) => self.reply(first).await,
-            Taken::Sync => {
-                // As `lock_step_frame` does for a SYNC it hands over itself.
-                self.send_held().await?;
-                self.taken_sync = Some(self.next_sync_time()?);
-                Ok(())
-            }
-        }
-    }
-
-    /// Send a SYNC's answer (what the rig queued on it) at the SYNC's time, then move the
-    /// clock to where the rig's run to `until` will end: whatever is sent from now on (the
-    /// host's RPDOs and next SYNC, the held frames) is stamped there, whether or not the
-    /// physics has run yet.
-    async fn flush_answer(&mut self, until: Instant) -> Result<(), SimError> {
-        let mut answer = std::mem::take(&mut self.answer);
-        answer.extend(std::iter::from_fn(|| {
-            self.rig().poll_transmit::<CanAnyFrame>()
-        }));
-        self.stamp_at_rig_time();
-        let (answer, sent) = self.send_kept(answer).await;
-        self.answer = answer;
-        if let Some(c) = &self.opts.clock {
-            // Whole physics steps: where the rig will be, `until` rounded down to a step.
-            c.set(self.rig_ref().time_reached_by(until));
-        }
-        sent
-    }
-
-    async fn send_all(&mut self, frames: &[CanAnyFrame]) -> Result<(), SimError> {
-        if self.drop_out.rate > 0.0 {
-            for f in frames {
-                self.send(f).await?;
-            }
-            return Ok(());
-        }
-        // As `send` frame by frame, in one batch.
-        let done = tether_drivers::send_all_past_transient(self.bus, frames).await;
-        self.stats.frames_out += done.sent as u64;
-        self.stats.bus_errors += done.transient as u64;
-        done.result.map_err(SimError::from)
-    }
-
+    /// Lock-step: every frame through [`LockStep`], its answer sent before the next frame
+    /// is taken. A stop is looked at only at an empty queue, so a run ends after the frames
+    /// already queued, with what the last physics run queued (if held) sent.
     async fn lock_step(&mut self, stop: impl Future<Output = ()>) -> Result<(), SimError> {
-        let mut stop = pin!(stop);
-        let mut stopped = false;
-        loop {
-            let r = tokio::select! {
-                biased;
-                // What the last physics run queued is still news to whoever listens.
-                _ = &mut stop => return self.send_held().await,
-                r = self.bus.recv() => r,
-            };
-            let mut next = Some(r);
-            while let Some(r) = next {
-                if let Some(f) = self.receive(r)? {
-                    self.lock_step_frame(f).await?;
-                }
-                // A SYNC the worker took: go on with it, after a look at `stop` (a worker
-                // keeping up with the host takes SYNC after SYNC, and an injected failure
-                // waits in `stop`). A stop seen here ends the run after the frames already
-                // queued, as one seen at an empty queue does.
-                while let Some(until) = self.taken_sync.take() {
-                    if !stopped {
-                        stopped = std::future::poll_fn(|cx| {
-                            std::task::Poll::Ready(stop.as_mut().poll(cx).is_ready())
-                        })
-                        .await;
+        let mut ls = LockStep::new(
+            self.bus.name(),
+            LockStepOptions {
+                events: self.opts.lock_step_events,
+                fallback_period: self.opts.fallback_period,
+                drop_rate: self.opts.drop_rate,
+                drop_seed: self.opts.drop_seed,
+            },
+        );
+        let clock = self.opts.clock.clone();
+        let mut out = Vec::new();
+        let r = async {
+            ls.boot(self.rig, &mut out);
+            send_out(self.bus, clock.as_ref(), &mut ls, &mut out).await?;
+            let mut stop = pin!(stop);
+            loop {
+                let r = tokio::select! {
+                    biased;
+                    _ = &mut stop => {
+                        ls.finish(self.rig, &mut out);
+                        return send_out(self.bus, clock.as_ref(), &mut ls, &mut out).await;
                     }
-                    self.answer_and_run(until).await?;
+                    r = self.bus.recv() => r,
+                };
+                let mut next = Some(r);
+                while let Some(r) = next {
+                    match r {
+                        Ok(rx) => ls.receive(self.rig, &rx.frame, &mut out)?,
+                        Err(e) if e.is_transient() => ls.count_bus_error(),
+                        Err(e) => return Err(e.into()),
+                    }
+                    send_out(self.bus, clock.as_ref(), &mut ls, &mut out).await?;
+                    // Frames already queued before `stop` is looked at again: fewer polls.
+                    next = self.bus.try_recv().transpose();
                 }
-                // Frames already queued are taken before `stop` is looked at again: fewer
-                // polls (a cycle brings four frames), and the same frames either way,
-                // since a stop only comes once the queue is empty.
-                next = self.bus.try_recv().transpose();
-            }
-            if stopped {
-                return self.send_held().await;
             }
         }
+        .await;
+        self.stats = ls.stats();
+        r
     }
 
     /// Real time: run the rig up to the wall clock.
     fn catch_up(&mut self, start_wall: tokio::time::Instant, start_sim: Instant) {
         let target = start_sim + start_wall.elapsed();
-        self.rig().advance_to(target);
+        self.rig.advance_to(target);
     }
 
     fn measure_lag(
@@ -682,7 +371,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
         start_sim: Instant,
     ) -> Result<(), SimError> {
         let wall = start_sim + start_wall.elapsed();
-        let lag = wall - self.rig_ref().time();
+        let lag = wall - self.rig.time();
         self.stats.lag.record(lag, self.opts.lag_warning);
         if let Some(limit) = self.opts.max_lag.filter(|l| lag > *l) {
             return Err(SimError::FellBehind {
@@ -698,7 +387,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
                 .is_none_or(|t| now - t >= Duration::from_secs(1));
             if due {
                 self.last_warning = Some(now);
-                let sim_time = self.rig_ref().time();
+                let sim_time = self.rig.time();
                 if let Some(sink) = self.opts.events.as_mut() {
                     sink(RunnerEvent::Lagging { lag, sim_time });
                 }
@@ -710,7 +399,7 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
     async fn real_time(&mut self, stop: impl Future<Output = ()>) -> Result<(), SimError> {
         let mut stop = pin!(stop);
         let start_wall = tokio::time::Instant::now();
-        let start_sim = self.rig_ref().time();
+        let start_sim = self.rig.time();
         let mut tick = tokio::time::interval(self.opts.slice.max(Duration::from_micros(50)));
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
@@ -727,8 +416,8 @@ impl<P: Plant, B: CanBus> Loop<'_, P, B> {
                     let mut next = first;
                     loop {
                         if let Some(f) = next {
-                            self.stats.syncs += u64::from(self.is_sync(&f));
-                            self.rig().handle_frame(&f);
+                            self.stats.syncs += u64::from(is_sync(self.rig, &f));
+                            self.rig.handle_frame(&f);
                         }
                         let r = match self.bus.try_recv() {
                             Ok(None) => break,
@@ -770,98 +459,31 @@ pub async fn run_with_stats<P: Plant, B: CanBus>(
     opts: &mut RunOptions,
     stop: impl Future<Output = ()>,
 ) -> (RunnerStats, Result<(), SimError>) {
-    let mut l = Loop::new(Home::Borrowed(rig), None, bus, opts);
-    let r = l.serve(stop).await;
-    (l.stats, r)
-}
-
-/// [`run_with_stats`] with the rig's lock-step SYNC work on `worker`: from a SYNC to the
-/// next the rig is on the worker thread and this task yields, so that another rig on this
-/// thread runs at the same time. After the physics the job also hands the rig the frames
-/// that arrived meanwhile, up to the next SYNC (not with frame loss injected: the drop
-/// generator is this task's). Sets [`RunOptions::events_at_next_sync`]: frames are sent by
-/// this task, and the bus sees the same frames in the same order with the same time stamps
-/// as in such a run without a worker, bit for bit. Real time runs its physics here.
-/// Gives the rig back.
-pub async fn run_on_worker<P: Plant + Send + 'static, B: CanBus + Send + Sync + 'static>(
-    rig: Box<SimRig<P>>,
-    bus: Arc<B>,
-    opts: &mut RunOptions,
-    stop: impl Future<Output = ()>,
-    worker: &PhysicsWorker,
-) -> (Box<SimRig<P>>, RunnerStats, Result<(), SimError>) {
-    // With frame loss injected the loop must see every frame (the drop generator is its).
-    let take_frames = opts.drop_rate.is_nan() || opts.drop_rate <= 0.0;
-    let job_bus = bus.clone();
-    let offload: Offload<'_, P> = Box::new(move |mut rig, mut physics, until| {
-        let bus = job_bus.clone();
-        worker.run(move || {
-            physics.run(&mut rig, until);
-            if take_frames {
-                physics.take_frames(&mut rig, &*bus);
-            }
-            (rig, physics)
-        })
-    });
-    opts.events_at_next_sync = true;
-    let mut l = Loop::new(Home::Boxed(Some(rig)), Some(offload), &*bus, opts);
-    let r = l.serve(stop).await;
-    let rig = match l.home {
-        Home::Boxed(b) => b.expect(AWAY),
-        Home::Borrowed(_) => unreachable!("run_on_worker boxes the rig"),
+    let mut l = Loop {
+        rig,
+        bus,
+        drop_in: Drops::new(opts.drop_rate, opts.drop_seed),
+        drop_out: Drops::new(opts.drop_rate, opts.drop_seed ^ DROP_OUT_SEED_XOR),
+        opts,
+        stats: RunnerStats::default(),
+        last_warning: None,
     };
-    (rig, l.stats, r)
-}
-
-impl<'a, P: Plant, B: CanBus> Loop<'a, P, B> {
-    fn new(
-        home: Home<'a, P>,
-        offload: Option<Offload<'a, P>>,
-        bus: &'a B,
-        opts: &'a mut RunOptions,
-    ) -> Self {
-        Loop {
-            home,
-            offload,
-            bus,
-            drop_in: Drops::new(opts.drop_rate, opts.drop_seed),
-            drop_out: Drops::new(opts.drop_rate, opts.drop_seed ^ 0xD1B5_4A32_D192_ED03),
-            opts,
-            stats: RunnerStats::default(),
-            last_warning: None,
-            held: Physics::default(),
-            answer: Vec::new(),
-            taken_sync: None,
+    let r = match l.opts.mode {
+        Mode::LockStep => l.lock_step(stop).await,
+        Mode::RealTime => {
+            l.rig.boot();
+            match l.flush().await {
+                Ok(()) => l.real_time(stop).await,
+                Err(e) => Err(e),
+            }
         }
-    }
-
-    async fn serve(&mut self, stop: impl Future<Output = ()>) -> Result<(), SimError> {
-        self.rig().boot();
-        self.flush().await?;
-        match self.opts.mode {
-            Mode::LockStep => self.lock_step(stop).await,
-            Mode::RealTime => self.real_time(stop).await,
-        }
-    }
+    };
+    (l.stats, r)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn drops_follow_the_rate_and_the_seed() {
-        let count = |seed| {
-            let mut d = Drops::new(0.2, seed);
-            (0..10_000).filter(|_| d.drop_next()).count()
-        };
-        let n = count(1);
-        assert!((1_800..2_200).contains(&n), "{n}");
-        assert_eq!(count(1), n);
-        assert_ne!(count(2), n);
-        let mut none = Drops::new(0.0, 1);
-        assert!(!(0..1000).any(|_| none.drop_next()));
-    }
 
     #[test]
     fn modes_parse() {
