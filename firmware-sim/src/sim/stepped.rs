@@ -136,6 +136,12 @@ impl<P: Plant> SteppedBus<P> {
         self.wire.snapshot()
     }
 
+    /// Work on the rig between two steps (inject a fault, read the plant); `None` once it
+    /// panicked.
+    pub fn with_rig<R>(&self, f: impl FnOnce(&mut SimRig<P>) -> R) -> Option<R> {
+        self.lock().rig.as_deref_mut().map(f)
+    }
+
     /// Whether the simulator is still answering.
     pub fn alive(&self) -> bool {
         self.lock().failure.is_none()
