@@ -1,8 +1,11 @@
-//! One control tick of both rigs (issue 5 target ≤ 3 µs): the phase-2 step — Stewart IK and
-//! Jp, PUMA FK, Jacobian and DLS, S and K, twelve set points — plus the phase-1 step, with
-//! a baseline of the PUMA Jacobian + DLS alone measured in the same run.
+//! One control tick of both rigs (issue 5 target ≤ 3 µs per tick): the phase-2 step —
+//! Stewart IK and Jp, PUMA FK, Jacobian and DLS, S and K, twelve set points — plus the
+//! phase-1 step, each figure the time of one tick; with a baseline of the PUMA Jacobian +
+//! DLS alone measured in the same run.
 
 #![allow(missing_docs)] // criterion_group! generates undocumented functions
+
+use std::time::{Duration, Instant};
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::Vector6;
@@ -34,29 +37,41 @@ fn ticks(c: &mut Criterion) {
         let q = rest.follower_q_rad;
         b.iter(|| dls_inverse(&model.follower_chain.jacobian(black_box(&q)), 0.05))
     });
-    c.bench_function("control tick, phase 1 (IK, Jp⁻¹, FK, Js, K)", |b| {
-        let mut t = Teleop::record(model.clone(), 0.002);
-        b.iter(|| {
-            if t.phase() == tether_host::teleop::Phase::Record {
-                let _ = t.step(black_box(&fb));
+    // Both phases per tick (criterion's figure is the time of one `step`), each from a
+    // fresh controller every `TICKS_PER_RUN` ticks, made and dropped outside the timing:
+    // phase 1's recording grows with every tick, and phase 2 must stay inside its
+    // recording (past its end it holds the last sample, a cheaper tick).
+    let ticks_per_run = TICKS_PER_RUN.min(recording.task.len() - 1 - model.lookahead_cycles);
+    let per_tick = |b: &mut criterion::Bencher, fresh: &dyn Fn() -> Teleop| {
+        b.iter_custom(|iters| {
+            let mut timed = Duration::ZERO;
+            let mut left = iters;
+            while left > 0 {
+                let n = left.min(ticks_per_run as u64);
+                let mut t = fresh();
+                let start = Instant::now();
+                for _ in 0..n {
+                    let _ = black_box(t.step(black_box(&fb)));
+                }
+                timed += start.elapsed();
+                drop(t);
+                left -= n;
             }
+            timed
         })
-    });
+    };
     c.bench_function(
-        "control tick, phase 2 (IK, Jp, FK, Js, DLS, S, K, CLIK)",
-        |b| {
-            b.iter_batched_ref(
-                || Teleop::track(model.clone(), recording.clone()),
-                |t| {
-                    for _ in 0..100 {
-                        let _ = black_box(t.step(black_box(&fb)));
-                    }
-                },
-                criterion::BatchSize::LargeInput,
-            )
-        },
+        "control tick, phase 1 (IK, Jp⁻¹, FK, Js, K), per tick",
+        |b| per_tick(b, &|| Teleop::record(model.clone(), 0.002)),
+    );
+    c.bench_function(
+        "control tick, phase 2 (IK, Jp, FK, Js, DLS, S, K, CLIK), per tick",
+        |b| per_tick(b, &|| Teleop::track(model.clone(), recording.clone())),
     );
 }
+
+/// Ticks of one controller before a fresh one (the recording holds 3000 cycles).
+const TICKS_PER_RUN: usize = 2500;
 
 criterion_group!(benches, ticks);
 criterion_main!(benches);
