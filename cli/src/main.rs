@@ -62,7 +62,11 @@ enum Command {
         /// on at the next period) or `stop` (a fault stop). Lock-step never overruns.
         #[arg(long, default_value = "skip")]
         overrun: tether_host::run::OverrunPolicy,
-        /// Test hook: panic a worker, `leader-sim@SECONDS` or `follower-sim@SECONDS` of
+        /// Run the follower's physics on a thread of its own, from each SYNC's answer until
+        /// its next frame (blocking hand-offs; the outputs are the same bit for bit).
+        #[arg(long)]
+        physics_thread: bool,
+        /// Test hook: panic a simulator, `leader-sim@SECONDS` or `follower-sim@SECONDS` of
         /// simulated time, to check that every output survives.
         #[arg(long, hide = true)]
         inject_panic: Option<workers::PanicAt>,
@@ -290,11 +294,13 @@ async fn dispatch(command: Command) -> Result<(), Failure> {
             quiet,
             overrun,
             inject_panic,
+            physics_thread,
         } => {
             let o = rigs::Options {
                 progress: !quiet,
                 overrun,
                 inject_panic,
+                physics_thread,
             };
             return rigs::demo(&config, out, o, stop.clone()).await;
         }
@@ -308,6 +314,7 @@ async fn dispatch(command: Command) -> Result<(), Failure> {
                 progress: !quiet,
                 overrun,
                 inject_panic: None,
+                physics_thread: false,
             };
             return rigs::run(&config, out, o, stop.clone()).await;
         }

@@ -282,8 +282,10 @@ pub struct Options {
     pub progress: bool,
     /// What a cycle that starts a SYNC period late does.
     pub overrun: OverrunPolicy,
-    /// Panic a worker (a test of the exit paths; `demo` only).
+    /// Panic a simulator (a test of the exit paths; `demo` only).
     pub inject_panic: Option<PanicAt>,
+    /// The follower's physics on a thread of its own (`demo` only).
+    pub physics_thread: bool,
 }
 
 impl Options {
@@ -402,6 +404,12 @@ pub async fn demo(
         lock_step_options(&rigs.follower_sim.file.faults),
         Some(flog.tap()),
     );
+    let fbus = if o.physics_thread {
+        fbus.with_physics_thread("follower-physics")
+            .map_err(|e| Failure::Run(anyhow!("{e}")))?
+    } else {
+        fbus
+    };
     let panic_at = |leader: bool| {
         o.inject_panic
             .filter(|p| p.leader == leader)

@@ -4,11 +4,13 @@
 use std::path::Path;
 use std::process::Command;
 
-fn demo(out: &Path) -> serde_json::Value {
+fn demo(out: &Path, extra: &[&str]) -> serde_json::Value {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let status = Command::new(env!("CARGO_BIN_EXE_tether"))
         .current_dir(&root)
-        .args(["demo", "--quiet", "--out"])
+        .args(["demo", "--quiet"])
+        .args(extra)
+        .arg("--out")
         .arg(out)
         .status()
         .expect("tether runs");
@@ -33,10 +35,11 @@ fn demo_tracks_within_five_percent_and_is_deterministic() {
         std::fs::write(a.path().join(f), "stale").unwrap();
     }
     std::fs::write(a.path().join("notes.txt"), "mine").unwrap();
-    // Two runs, each a process of its own: nothing may depend on the wall clock, the
-    // scheduler or the folder.
-    let ma = demo(a.path());
-    let mb = demo(b.path());
+    // Two runs, each a process of its own, the second with the follower's physics on a
+    // thread of its own: nothing may depend on the wall clock, the scheduler, the thread
+    // that ran the physics or the folder.
+    let ma = demo(a.path(), &[]);
+    let mb = demo(b.path(), &["--physics-thread"]);
     assert_eq!(ma, mb, "two lock-step runs must give the same metrics.json");
     // The telemetry and the bus logs are identical too, byte for byte: the physics is
     // repeatable, and so is every frame, its time stamp and its place on the bus.
@@ -47,7 +50,7 @@ fn demo_tracks_within_five_percent_and_is_deterministic() {
     ] {
         let same =
             std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap();
-        assert!(same, "{f} differs between two runs");
+        assert!(same, "{f} differs with and without --physics-thread");
     }
     assert!(
         a.path().join("timing.json").exists(),

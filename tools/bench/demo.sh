@@ -1,35 +1,78 @@
 #!/usr/bin/env bash
-# The `tether demo` speed benchmark: N runs (default 8) alternating the follower's
-# physics on a worker thread (`--physics-worker on`) with everything on one thread
-# (`off`, the baseline), measured in the same session so that the ratio survives a noisy
-# machine. Prints each side's wall times (sorted), medians, real-time factors and the
-# ratio. Usage: tools/bench/demo.sh [N]   (from the repository root; builds release)
+# The `tether demo` speed benchmark: N runs per side (default 6), quiet and with two
+# busy-loop processes beside it, the sides interleaved so that the ratios survive a noisy
+# machine: this tree's release binary on one thread (`current`), the same with
+# `--physics-thread` (`thread`), and a baseline binary if one is given (another build,
+# e.g. the commit the work started from, run with its defaults). Prints each side's wall
+# times (sorted), medians, real-time factors, and each side's loaded/quiet ratio.
+# Usage: tools/bench/demo.sh [N] [BASELINE_BINARY]   (from the repository root; builds release)
+#        TETHER_BENCH_BIN=path/to/tether tools/bench/demo.sh ...   (measure that binary, no build)
 set -euo pipefail
-n=${1:-8}
-cargo build --release -q -p tether-cli
-bin=target/release/tether
+n=${1:-6}
+baseline=${2:-}
+# TETHER_BENCH_BIN: a binary to measure instead of building this tree's.
+current=${TETHER_BENCH_BIN:-target/release/tether}
+[ -n "${TETHER_BENCH_BIN:-}" ] || cargo build --release -q -p tether-cli
 out=$(mktemp -d)
-trap 'rm -rf "$out"' EXIT
-run() { # $1: on|off → wall seconds of one demo
+busy=()
+stop_busy() {
+  for p in "${busy[@]}"; do kill "$p" 2>/dev/null || true; done
+  busy=()
+}
+trap 'stop_busy; rm -rf "$out"' EXIT
+start_busy() { # two processes that keep a core each busy
+  for _ in 1 2; do
+    sh -c 'while :; do :; done' &
+    busy+=($!)
+  done
+}
+run() { # $1: binary, then its extra arguments → "wall_s simulated_s" of one demo
   rm -rf "$out/run"
-  "$bin" demo --quiet --physics-worker "$1" --out "$out/run" >/dev/null
+  "$1" demo --quiet "${@:2}" --out "$out/run" >/dev/null 2>&1
   python3 -c 'import json,sys; s=json.load(open(sys.argv[1]))["speed"]; print(s["wall_s"], s["simulated_s"])' \
     "$out/run/summary.json"
 }
-on=(); off=(); sim=0
-for i in $(seq "$n"); do
-  read -r w sim < <(run on); on+=("$w")
-  read -r w sim < <(run off); off+=("$w")
-  [ -t 2 ] && printf '\r%d/%d runs' "$i" "$n" >&2
+sides=(current thread)
+[ -n "$baseline" ] && sides+=(baseline)
+declare -A walls
+sim=0
+for load in quiet loaded; do
+  [ "$load" = loaded ] && start_busy
+  for i in $(seq "$n"); do
+    for side in "${sides[@]}"; do
+      case $side in
+        current) read -r w sim < <(run "$current") ;;
+        thread) read -r w sim < <(run "$current" --physics-thread) ;;
+        baseline) read -r w sim < <(run "$baseline") ;;
+      esac
+      walls[$side.$load]+="$w "
+    done
+    [ -t 2 ] && printf '\r%s: %d/%d runs' "$load" "$i" "$n" >&2
+  done
+  stop_busy
+  [ -t 2 ] && echo >&2
 done
-[ -t 2 ] && echo >&2
-python3 - "$sim" "${on[*]}" "${off[*]}" <<'PY'
+args=()
+for side in "${sides[@]}"; do
+  args+=("$side" "${walls[$side.quiet]}" "${walls[$side.loaded]}")
+done
+python3 - "$sim" "$(nproc)" "${args[@]}" <<'PY'
 import statistics, sys
-sim = float(sys.argv[1])
-on = sorted(map(float, sys.argv[2].split()))
-off = sorted(map(float, sys.argv[3].split()))
-for name, xs in (("worker (on) ", on), ("one thread  ", off)):
-    m = statistics.median(xs)
-    print(f"{name} wall s: {' '.join(f'{x:.3f}' for x in xs)}  median {m:.3f} = {sim / m:.1f}x real time")
-print(f"simulated {sim:.1f} s; one thread / worker median wall: {statistics.median(off) / statistics.median(on):.2f}x")
+sim, cpus = float(sys.argv[1]), sys.argv[2]
+rest = sys.argv[3:]
+print(f"simulated {sim:.1f} s per run; {cpus} CPUs; loaded = two busy-loop processes beside it")
+medians = {}
+for k in range(0, len(rest), 3):
+    side, quiet, loaded = rest[k], rest[k + 1], rest[k + 2]
+    for load, text in (("quiet", quiet), ("loaded", loaded)):
+        xs = sorted(map(float, text.split()))
+        m = statistics.median(xs)
+        medians[(side, load)] = m
+        print(f"{side:>8} {load:>6}: wall s {' '.join(f'{x:.3f}' for x in xs)}  median {m:.3f} = {sim / m:.1f}x real time")
+    print(f"{side:>8} loaded/quiet speed: {medians[(side, 'quiet')] / medians[(side, 'loaded')]:.2f}")
+for other in ("thread", "baseline"):
+    if (other, "quiet") in medians:
+        for load in ("quiet", "loaded"):
+            r = medians[(other, load)] / medians[("current", load)]
+            print(f"current / {other} speed, {load}: {r:.2f}x")
 PY

@@ -169,9 +169,26 @@ impl LockStep {
         f: &CanAnyFrame,
         out: &mut Vec<Outgoing>,
     ) -> Result<(), SimError> {
+        if let Some(until) = self.receive_before_physics(rig, f, out)? {
+            rig.advance_to(until);
+            self.physics_done(rig);
+        }
+        Ok(())
+    }
+
+    /// [`Self::receive`] up to the physics a SYNC asks for with [`Events::AtNextSync`]:
+    /// then the time the rig must run to, and the caller runs it (`rig.advance_to`, on any
+    /// thread) and calls [`Self::physics_done`] before the rig gets the next frame. Nothing
+    /// of the physics is on the bus before then, so where it ran changes no frame.
+    pub fn receive_before_physics<P: Plant>(
+        &mut self,
+        rig: &mut SimRig<P>,
+        f: &CanAnyFrame,
+        out: &mut Vec<Outgoing>,
+    ) -> Result<Option<Instant>, SimError> {
         if self.drop_in.drop_next() {
             self.stats.dropped_in += 1;
-            return Ok(());
+            return Ok(None);
         }
         self.stats.frames_in += 1;
         let sync = is_sync(rig, f);
@@ -191,21 +208,25 @@ impl LockStep {
                 self.send(first, out);
             }
             self.flush(rig, out);
-            return Ok(());
+            return Ok(None);
         }
         let until = self.next_sync_time(rig)?;
         // The answer goes out at the SYNC's time; from then on the bus is where the rig's
         // run to `until` ends (whole physics steps: `until` rounded down to a step).
         self.flush(rig, out);
         self.set_bus_time(rig.time_reached_by(until));
-        rig.advance_to(until);
         if deferred {
-            self.held
-                .extend(std::iter::from_fn(|| rig.poll_transmit::<CanAnyFrame>()));
-        } else {
-            self.flush(rig, out);
+            return Ok(Some(until));
         }
-        Ok(())
+        rig.advance_to(until);
+        self.flush(rig, out);
+        Ok(None)
+    }
+
+    /// The physics [`Self::receive_before_physics`] asked for has run: hold what it queued.
+    pub fn physics_done<P: Plant>(&mut self, rig: &mut SimRig<P>) {
+        self.held
+            .extend(std::iter::from_fn(|| rig.poll_transmit::<CanAnyFrame>()));
     }
 
     /// The run ends: what the last physics run queued is still news to whoever listens.

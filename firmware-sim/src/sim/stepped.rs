@@ -60,7 +60,12 @@ pub struct SteppedOutcome<P: Plant> {
 }
 
 struct Inner<P: Plant> {
+    /// `None` while it is on the physics thread, or for good once it panicked.
     rig: Option<Box<SimRig<P>>>,
+    /// The rig's physics runs here between a SYNC's answer and the next frame, if set.
+    physics: Option<PhysicsThread<P>>,
+    /// The rig is on the physics thread.
+    away: bool,
     lockstep: LockStep,
     failure: Option<SimFailure>,
     to_sim: VecDeque<CanAnyFrame>,
@@ -95,6 +100,8 @@ impl<P: Plant> SteppedBus<P> {
         let mut inner = Inner {
             lockstep: LockStep::new(name, opts),
             rig: None,
+            physics: None,
+            away: false,
             failure: None,
             to_sim: VecDeque::new(),
             to_host: VecDeque::new(),
@@ -139,12 +146,28 @@ impl<P: Plant> SteppedBus<P> {
     /// Work on the rig between two steps (inject a fault, read the plant); `None` once it
     /// panicked.
     pub fn with_rig<R>(&self, f: impl FnOnce(&mut SimRig<P>) -> R) -> Option<R> {
-        self.lock().rig.as_deref_mut().map(f)
+        let mut g = self.lock();
+        bring_home(&mut g);
+        g.rig.as_deref_mut().map(f)
+    }
+
+    /// Run the rig's physics on a thread of its own (called `name`), from each SYNC's
+    /// answer until the rig gets its next frame, while the host goes on: the hand-off
+    /// blocks (no spinning). The frames are the same either way.
+    pub fn with_physics_thread(self, name: &str) -> std::io::Result<Self>
+    where
+        P: Send + 'static,
+    {
+        let t = PhysicsThread::start(name)?;
+        self.lock().physics = Some(t);
+        Ok(self)
     }
 
     /// Whether the simulator is still answering.
     pub fn alive(&self) -> bool {
-        self.lock().failure.is_none()
+        let mut g = self.lock();
+        bring_home(&mut g);
+        g.failure.is_none()
     }
 
     /// End the run: the simulator handles what the host sent last and sends what its
@@ -153,6 +176,7 @@ impl<P: Plant> SteppedBus<P> {
         let mut guard = self.lock();
         let g = &mut *guard;
         self.pump(g);
+        bring_home(g);
         if let Some(rig) = g.rig.as_deref() {
             let mut out = std::mem::take(&mut g.out);
             g.lockstep.finish(rig, &mut out);
@@ -201,13 +225,14 @@ impl<P: Plant> SteppedBus<P> {
     fn pump(&self, g: &mut Inner<P>) {
         let mut out = std::mem::take(&mut g.out);
         while let Some(f) = g.to_sim.pop_front() {
-            let Some(rig) = g.rig.as_deref_mut() else {
-                continue; // dead: the frame was on the bus, nobody answers
-            };
+            bring_home(g);
             if g.failure.is_some() {
-                continue;
+                continue; // dead: the frame was on the bus, nobody answers
             }
-            let (lockstep, panic_at) = (&mut g.lockstep, g.panic_at);
+            let Some(rig) = g.rig.as_deref_mut() else {
+                continue;
+            };
+            let (lockstep, panic_at, inline) = (&mut g.lockstep, g.panic_at, g.physics.is_none());
             let step = std::panic::catch_unwind(AssertUnwindSafe(|| {
                 if panic_at.is_some_and(|t| rig.time() >= t) {
                     panic!(
@@ -215,11 +240,25 @@ impl<P: Plant> SteppedBus<P> {
                         panic_at.map_or(0.0, |t| t.as_secs_f64())
                     );
                 }
-                lockstep.receive(rig, &f, &mut out)
+                let physics = lockstep.receive_before_physics(rig, &f, &mut out)?;
+                match physics {
+                    Some(until) if inline => {
+                        rig.advance_to(until);
+                        lockstep.physics_done(rig);
+                        Ok(None)
+                    }
+                    p => Ok(p),
+                }
             }));
             match step {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => g.failure = Some(e.into()),
+                Ok(Ok(None)) => {}
+                Ok(Ok(Some(until))) => {
+                    if let (Some(t), Some(rig)) = (&g.physics, g.rig.take()) {
+                        t.send(rig, until);
+                        g.away = true;
+                    }
+                }
+                Ok(Err(e)) => g.failure = Some(SimFailure::Sim(e)),
                 Err(payload) => {
                     g.failure = Some(SimFailure::Panic(panic_message(&*payload)));
                     g.rig = None;
@@ -250,6 +289,86 @@ impl<P: Plant> SteppedBus<P> {
         let rx = self.on_wire(&mut g, self.clock.now(), *frame);
         self.host.record_tx(frame);
         g.to_sim.push_back(rx.frame);
+    }
+}
+
+/// Wait for the rig's physics on its thread, if it is there, and take the rig back.
+fn bring_home<P: Plant>(g: &mut Inner<P>) {
+    if !std::mem::take(&mut g.away) {
+        return;
+    }
+    let back = match &g.physics {
+        Some(t) => t.wait(),
+        None => return,
+    };
+    match back {
+        Ok(mut rig) => {
+            g.lockstep.physics_done(&mut rig);
+            g.rig = Some(rig);
+        }
+        Err(why) => g.failure = Some(SimFailure::Panic(why)),
+    }
+}
+
+type PhysicsJob<P> = (Box<SimRig<P>>, Instant);
+
+/// A thread that runs a rig's physics to an instant and gives the rig back (or the
+/// panic's message). Blocking channels both ways: a waiting side sleeps and leaves the
+/// core to whoever else needs it.
+struct PhysicsThread<P: Plant> {
+    jobs: Option<std::sync::mpsc::Sender<PhysicsJob<P>>>,
+    done: std::sync::mpsc::Receiver<Result<Box<SimRig<P>>, String>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl<P: Plant + Send + 'static> PhysicsThread<P> {
+    fn start(name: &str) -> std::io::Result<Self> {
+        let (jobs, rx) = std::sync::mpsc::channel::<PhysicsJob<P>>();
+        let (tx, done) = std::sync::mpsc::channel();
+        let handle = std::thread::Builder::new()
+            .name(name.to_owned())
+            .spawn(move || {
+                for (mut rig, until) in rx {
+                    let r = std::panic::catch_unwind(AssertUnwindSafe(move || {
+                        rig.advance_to(until);
+                        rig
+                    }));
+                    let back = r.map_err(|p| panic_message(&*p));
+                    if tx.send(back).is_err() {
+                        return; // the bus is gone
+                    }
+                }
+            })?;
+        Ok(PhysicsThread {
+            jobs: Some(jobs),
+            done,
+            handle: Some(handle),
+        })
+    }
+}
+
+impl<P: Plant> PhysicsThread<P> {
+    fn send(&self, rig: Box<SimRig<P>>, until: Instant) {
+        // The thread ends only when `jobs` is dropped, so a send can fail only after a
+        // panic outside `catch_unwind`, and then `wait` reports it.
+        if let Some(j) = &self.jobs {
+            let _ = j.send((rig, until));
+        }
+    }
+
+    fn wait(&self) -> Result<Box<SimRig<P>>, String> {
+        self.done
+            .recv()
+            .unwrap_or_else(|_| Err("the physics thread ended".into()))
+    }
+}
+
+impl<P: Plant> Drop for PhysicsThread<P> {
+    fn drop(&mut self) {
+        self.jobs = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
     }
 }
 
