@@ -6,8 +6,14 @@
 //! - the sans-I/O figure (rigs stepped directly: the simulator's own cost);
 //! - the same through the lock-step runners on in-process buses, one current-thread
 //!   runtime for both rigs and the host (what `tether demo` does);
-//! - where the time goes: each plant's step alone, and the rest (drive firmware ticks,
-//!   protocol, coupling) by difference.
+//! - where the time goes, measured in one more sans-I/O run of the same work: every plant
+//!   step is timed where the rig calls it, so the plants' share and the rest (drive
+//!   firmware ticks, protocol, coupling: the run's time outside the plant steps) come from
+//!   the same run. (It was the sans-I/O total minus plant steps timed in a separate loop,
+//!   from another state and input: a difference of two runs, which once came out at
+//!   1.9 ms against 9–31 ms in others.) Each timed step costs two clock reads; their cost
+//!   is measured and taken off the plants' share, and the run's state fingerprint must
+//!   equal the plain run's (the timing changes no arithmetic).
 //!
 //! Target: ≥ 50× real time. Set `RTF_SECONDS` for a longer run (default 2 s simulated).
 //! Each figure is given against wall time and against this thread's CPU time (Linux
@@ -18,12 +24,12 @@ use std::time::Instant as WallInstant;
 
 use tether_canopen::CanMsg;
 use tether_drivers::{CanAnyFrame, CanBus, VirtualBus};
-use tether_firmware_sim::sim::config::{BuiltRig, RigKind, SimRigConfig};
+use tether_firmware_sim::sim::config::{BuiltRig, PlantDesc, RigKind, SimRigConfig};
 use tether_firmware_sim::sim::rig::SimRig;
 use tether_firmware_sim::sim::runner::{self, Mode, RunOptions};
 use tether_hal::can::{standard_raw, Frame};
 use tether_hal::time::Duration;
-use tether_models::plant::Plant;
+use tether_models::plant::{Plant, StepReport};
 use tether_models::puma::FollowerPlant;
 use tether_models::stewart::LeaderPlant;
 
@@ -67,6 +73,142 @@ fn rigs() -> (SimRig<LeaderPlant>, SimRig<FollowerPlant>) {
         unreachable!()
     };
     (l, f)
+}
+
+/// A plant whose every step is timed (wall clock: a CPU-time read is a system call).
+#[derive(Clone)]
+struct Timed<P> {
+    plant: P,
+    step_ns: u64,
+    steps: u64,
+}
+
+impl<P: Plant> Plant for Timed<P> {
+    fn step(&mut self, terminal_voltage_v: &[f64; 6], dt_s: f64) -> StepReport {
+        let t = WallInstant::now();
+        let r = self.plant.step(terminal_voltage_v, dt_s);
+        self.step_ns += t.elapsed().as_nanos() as u64;
+        self.steps += 1;
+        r
+    }
+    fn set_open_circuit(&mut self, i: usize, open: bool) {
+        self.plant.set_open_circuit(i, open)
+    }
+    fn set_brake(&mut self, i: usize, engaged: bool) {
+        self.plant.set_brake(i, engaged)
+    }
+    fn brake_engaged(&self, i: usize) -> bool {
+        self.plant.brake_engaged(i)
+    }
+    fn time_s(&self) -> f64 {
+        self.plant.time_s()
+    }
+    fn motor_angle_rad(&self, i: usize) -> f64 {
+        self.plant.motor_angle_rad(i)
+    }
+    fn motor_speed_rad_s(&self, i: usize) -> f64 {
+        self.plant.motor_speed_rad_s(i)
+    }
+    fn current_a(&self, i: usize) -> f64 {
+        self.plant.current_a(i)
+    }
+    fn axis_position(&self, i: usize) -> f64 {
+        self.plant.axis_position(i)
+    }
+    fn axis_velocity(&self, i: usize) -> f64 {
+        self.plant.axis_velocity(i)
+    }
+    fn axis_per_motor_rad(&self, i: usize) -> f64 {
+        self.plant.axis_per_motor_rad(i)
+    }
+    fn energy_j(&self) -> f64 {
+        self.plant.energy_j()
+    }
+}
+
+fn timed<P>(plant: P) -> Timed<P> {
+    Timed {
+        plant,
+        step_ns: 0,
+        steps: 0,
+    }
+}
+
+/// The built-in rigs with every plant step timed (the same plants `rigs` builds).
+fn timed_rigs() -> (SimRig<Timed<LeaderPlant>>, SimRig<Timed<FollowerPlant>>) {
+    let lc = SimRigConfig::builtin(RigKind::Leader).expect("leader description");
+    let PlantDesc::Leader(lr) = &lc.plant else {
+        unreachable!()
+    };
+    let l = lc
+        .build_with(timed(LeaderPlant::new(lr)))
+        .expect("leader builds");
+    let fc = SimRigConfig::builtin(RigKind::Follower).expect("follower description");
+    let PlantDesc::Follower(fr) = &fc.plant else {
+        unreachable!()
+    };
+    let f = fc
+        .build_with(timed(FollowerPlant::new(fr)))
+        .expect("follower builds");
+    (l, f)
+}
+
+/// Wall ns of one clock read (what timing a step adds to it).
+fn clock_read_ns() -> f64 {
+    let n = 1_000_000;
+    let t = WallInstant::now();
+    for _ in 0..n {
+        std::hint::black_box(WallInstant::now());
+    }
+    t.elapsed().as_nanos() as f64 / f64::from(n)
+}
+
+/// Where the time of the sans-I/O run goes, per simulated second, ms of wall time.
+struct Breakdown {
+    total_ms: f64,
+    leader_ms: f64,
+    follower_ms: f64,
+    leader_step_ns: f64,
+    follower_step_ns: f64,
+    clock_ns: f64,
+    fingerprint: u64,
+}
+
+/// The sans-I/O run again, every plant step timed in place.
+fn breakdown(seconds: f64) -> Breakdown {
+    let (mut l, mut f) = timed_rigs();
+    enable(&mut l);
+    enable(&mut f);
+    let sync = msg(0x080, &[]);
+    let cycles = (seconds / PERIOD.as_secs_f64()).round() as usize;
+    let clock_ns = clock_read_ns();
+    let (l0, f0) = (
+        (l.plant().step_ns, l.plant().steps),
+        (f.plant().step_ns, f.plant().steps),
+    );
+    let watch = Watch::start();
+    for _ in 0..cycles {
+        sync_cycle(&mut l, &sync);
+        sync_cycle(&mut f, &sync);
+    }
+    let (wall, _) = watch.stop();
+    // A timed interval holds about one clock read besides the step.
+    let share = |p: (u64, u64), p0: (u64, u64)| {
+        let steps = (p.1 - p0.1) as f64;
+        let ns = (p.0 - p0.0) as f64 - clock_ns * steps;
+        (ns * 1e-6 / seconds, ns / steps.max(1.0))
+    };
+    let (leader_ms, leader_step_ns) = share((l.plant().step_ns, l.plant().steps), l0);
+    let (follower_ms, follower_step_ns) = share((f.plant().step_ns, f.plant().steps), f0);
+    Breakdown {
+        total_ms: wall * 1e3 / seconds,
+        leader_ms,
+        follower_ms,
+        leader_step_ns,
+        follower_step_ns,
+        clock_ns,
+        fingerprint: fingerprint(l.plant(), f.plant()),
+    }
 }
 
 fn msg(id: u16, data: &[u8]) -> CanMsg {
@@ -160,19 +302,6 @@ fn sans_io(seconds: f64) -> (f64, f64, u64) {
     )
 }
 
-/// CPU ns per plant step.
-fn plant_step_ns<P: Plant>(mut plant: P, steps: usize) -> f64 {
-    for i in 0..6 {
-        plant.set_brake(i, false);
-    }
-    let watch = Watch::start();
-    let v = [0.01; 6];
-    for _ in 0..steps {
-        std::hint::black_box(plant.step(std::hint::black_box(&v), 100e-6));
-    }
-    watch.stop().1 * 1e9 / steps as f64
-}
-
 fn through_runners(seconds: f64) -> (f64, f64) {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_time()
@@ -238,7 +367,6 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(if quick { 0.05 } else { 2.0 });
-    let steps = if quick { 1_000 } else { 100_000 };
 
     let (wall, rtf, print) = sans_io(seconds);
     println!(
@@ -251,20 +379,24 @@ fn main() {
          {cpu_r:.1}x per CPU second ({wall_r:.1}x wall)"
     );
 
-    let (l, f) = rigs();
-    let leader_ns = plant_step_ns(l.plant().clone(), steps);
-    let follower_ns = plant_step_ns(f.plant().clone(), steps);
-    let per_sim_second_ms = |ns: f64| ns * 10_000.0 / 1e6;
-    let total_ms = 1e3 / rtf;
-    let plants_ms = per_sim_second_ms(leader_ns) + per_sim_second_ms(follower_ns);
+    let b = breakdown(seconds);
+    assert_eq!(
+        b.fingerprint, print,
+        "timing the plant steps changed the run"
+    );
+    let rest_ms = b.total_ms - b.leader_ms - b.follower_ms;
     println!(
-        "rtf/breakdown per simulated second: total {total_ms:.1} ms = leader plant {:.1} ms \
-         ({leader_ns:.0} ns/step) + follower plant {:.1} ms ({follower_ns:.0} ns/step) + drives, \
-         protocol and coupling {:.1} ms ({:.0} ns per drive tick)",
-        per_sim_second_ms(leader_ns),
-        per_sim_second_ms(follower_ns),
-        total_ms - plants_ms,
-        (total_ms - plants_ms) * 1e6 / (12.0 * 10_000.0)
+        "rtf/breakdown per simulated second of one sans-I/O run, every plant step timed in \
+         place (wall; {:.0} ns per clock read taken off): total {:.1} ms = leader plant \
+         {:.1} ms ({:.0} ns/step) + follower plant {:.1} ms ({:.0} ns/step) + drives, \
+         protocol and coupling {rest_ms:.1} ms ({:.0} ns per drive tick)",
+        b.clock_ns,
+        b.total_ms,
+        b.leader_ms,
+        b.leader_step_ns,
+        b.follower_ms,
+        b.follower_step_ns,
+        rest_ms * 1e6 / (12.0 * 10_000.0)
     );
     if !quick && rtf < 50.0 {
         println!("rtf: below the 50x target");
