@@ -311,16 +311,23 @@ impl<B: CanBus> Cia402Rig<B> {
         Ok(report)
     }
 
-    /// Real time: sleep until this cycle's deadline; skip whole periods already missed.
+    /// Real time: sleep until this cycle's deadline; a cycle that starts late goes at the
+    /// next grid point, the periods in between counted skipped.
     async fn wait_deadline(&mut self, period: Duration) -> TokioInstant {
-        let epoch = *self.rt_epoch.get_or_insert_with(TokioInstant::now);
+        let epoch = *self.rt_epoch.get_or_insert_with(|| first_deadline(period));
         let p_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX).max(1);
         let at = |k: u64| epoch + Duration::from_nanos(p_ns.saturating_mul(k));
         let mut k = self.rt_next;
         let now = TokioInstant::now();
-        if now > at(k) + period {
-            // A whole period late or more: skip to the next grid point still ahead.
-            let late = (now - at(k)).as_nanos();
+        let tolerance = period * LATE_START_PERCENT / 100;
+        if now > at(k) + tolerance {
+            // Started late: go at the next grid point, as if the periods in between were
+            // skipped. SYNC intervals stay whole periods, which is what a CSP drive
+            // interpolating each target over 0x1006 expects (a SYNC 0.6 periods late
+            // followed by one 0.4 periods after it would cut the next interpolation
+            // short), and two rigs cycled together, whatever their last cycles, meet on
+            // the same grid point (docs/design.md §5).
+            let late = (now - tolerance - at(k)).as_nanos();
             let behind = u64::try_from(late.div_ceil(u128::from(p_ns))).unwrap_or(0);
             self.stats.skipped_cycles += behind;
             k += behind;
@@ -631,10 +638,31 @@ impl<B: CanBus> Cia402Rig<B> {
     }
 }
 
+/// Real time: a cycle that starts more than this share of the period after its deadline,
+/// percent, waits for the next grid point instead (and counts the period skipped).
+const LATE_START_PERCENT: u32 = 10;
+
 /// Real time on the thread's high-resolution timer: how long before a deadline the sleep
 /// ends and the busy-wait starts. nanosleep wakes up to its timer slack (50 µs for normal
 /// threads, none under `SCHED_FIFO`) plus the wake-up latency late.
 const HR_SPIN: Duration = Duration::from_micros(200);
+
+/// Where a rig's real-time deadlines start: now, on a paused clock (tests); on the real
+/// clock the next point of one grid of `period` shared by every rig of the process, so that
+/// two rigs cycled together (`join!`) have the same deadlines. Apart, each rig's wait would
+/// hold the thread past the other's deadline: a grid offset by 1.4 ms left the other rig
+/// that late every cycle.
+fn first_deadline(period: Duration) -> TokioInstant {
+    static GRID: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    let now = TokioInstant::now();
+    if clock_paused() {
+        return now;
+    }
+    let base = TokioInstant::from_std(*GRID.get_or_init(std::time::Instant::now));
+    let p_ns = period.as_nanos().max(1);
+    let k = (now - base).as_nanos().div_ceil(p_ns);
+    base + Duration::from_nanos(u64::try_from(k * p_ns).unwrap_or(u64::MAX))
+}
 
 /// Whether tokio's clock is paused (a test): it then moves only when the runtime sleeps,
 /// and a sleep on the thread's own timer would wait wall-clock time for nothing. Running,
