@@ -14,17 +14,6 @@
 //! `TETHER_CHECK_ARGS=1`: parse the arguments, print `arguments accepted` and exit 0 (or 2
 //! with the usage error), touching nothing: how the docs' commands are checked as written.
 
-mod bus_log;
-mod busload;
-mod config;
-mod experiment;
-mod observer;
-mod outcome;
-mod rigs;
-mod signals;
-mod tools;
-mod workers;
-
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,6 +21,7 @@ use std::sync::Arc;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
+use tether_cli::{busload, config, outcome, rigs, signals, tools, workers, Failure};
 
 /// Teleoperate a PUMA 560 follower from a Stewart-platform leader over CANopen.
 #[derive(Parser, Debug)]
@@ -118,7 +108,7 @@ enum Command {
         node: tether_canopen::NodeId,
         /// What to do.
         #[command(subcommand)]
-        action: DriveAction,
+        action: tools::cli::DriveAction,
         /// SDO answer timeout, ms.
         #[arg(long, default_value_t = 200, global = true)]
         sdo_timeout_ms: u64,
@@ -137,7 +127,7 @@ enum Command {
         node: tether_canopen::NodeId,
         /// Read or write.
         #[command(subcommand)]
-        op: SdoOp,
+        op: tools::cli::SdoOp,
         /// SDO answer timeout, ms.
         #[arg(long, default_value_t = 500, global = true)]
         sdo_timeout_ms: u64,
@@ -151,82 +141,6 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-}
-
-/// What `tether drive` does.
-#[derive(Subcommand, Debug)]
-enum DriveAction {
-    /// State, mode, error code and actual values.
-    Status {
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Zero-speed velocity mode, then Operation enabled (needs --allow-motion).
-    Enable {
-        /// Say that the drive may be energised.
-        #[arg(long)]
-        allow_motion: bool,
-    },
-    /// Down to Switch on disabled.
-    Disable,
-    /// Clear a fault (controlword bit 7 edge).
-    FaultReset,
-    /// Run at a bounded motor speed for a bounded time, then stop and disable (needs
-    /// --allow-motion; Ctrl-C stops it).
-    Jog {
-        /// Motor speed, rpm (sign = direction).
-        #[arg(long, allow_hyphen_values = true)]
-        rpm: f64,
-        /// Encoder counts per motor revolution (the drive's position unit).
-        #[arg(long)]
-        counts_per_rev: u32,
-        /// How long, s (at most 30).
-        #[arg(long, default_value_t = 2.0)]
-        seconds: f64,
-        /// Refuse speeds above this, rpm.
-        #[arg(long, default_value_t = 300.0)]
-        max_rpm: f64,
-        /// Node id whose heartbeat the tool sends (the host's, as the drives expect it).
-        #[arg(long, default_value = "0x7F", value_parser = tools::parse_node)]
-        host_node: tether_canopen::NodeId,
-        /// Say that the drive may move.
-        #[arg(long)]
-        allow_motion: bool,
-    },
-}
-
-/// What `tether sdo` does.
-#[derive(Subcommand, Debug)]
-enum SdoOp {
-    /// Upload INDEX[:SUB].
-    Read {
-        /// Object, e.g. 0x6041 or 1018:2.
-        #[arg(value_parser = tools::object::parse_address)]
-        address: (u16, u8),
-        /// Wire type (default: from Tether's drive dictionary, else hex bytes).
-        #[arg(long = "type", value_enum)]
-        ty: Option<tools::object::WireType>,
-    },
-    /// Download VALUE to INDEX[:SUB].
-    Write {
-        /// Object.
-        #[arg(value_parser = tools::object::parse_address)]
-        address: (u16, u8),
-        /// Value (decimal, 0x hex, a number for f32, text for str, hex digits for hex).
-        #[arg(allow_hyphen_values = true)]
-        value: String,
-        /// Wire type (default: from Tether's drive dictionary; required otherwise).
-        #[arg(long = "type", value_enum)]
-        ty: Option<tools::object::WireType>,
-    },
-}
-
-/// A failure and the exit code it maps to.
-enum Failure {
-    BadInput(anyhow::Error),
-    Run(anyhow::Error),
-    Interrupted,
 }
 
 fn main() -> ExitCode {
@@ -246,10 +160,9 @@ fn main() -> ExitCode {
         return ExitCode::SUCCESS;
     }
     tether_drivers::logging::init("tether", cli.verbose);
-    // The demo's simulators, bus loggers and control loop hand each other every SYNC
-    // cycle: on one thread those hand-offs are function calls, across threads they are
-    // wake-ups (a 15 s demo: 0.62 s wall on one thread, 1.0 s on two workers). Against
-    // real buses the control loop keeps a worker of its own.
+    // The demo steps its simulators on this thread (no tasks to schedule): a
+    // current-thread runtime is all it needs. Against real buses the control loop keeps a
+    // worker of its own.
     let mut builder = if matches!(cli.command, Command::Demo { .. }) {
         tokio::runtime::Builder::new_current_thread()
     } else {

@@ -67,12 +67,14 @@ fn load_rigs(cfg: &RunConfig) -> anyhow::Result<Rigs> {
             ))
         }
     };
-    Ok(Rigs {
+    let rigs = Rigs {
         leader_sim,
         follower_sim,
         leader: *leader,
         follower: *follower,
-    })
+    };
+    check_margins(&rigs)?;
+    Ok(rigs)
 }
 
 /// The simulated drives step their loops and physics in `physics_step_s` and refuse a
@@ -91,23 +93,50 @@ fn check_whole_physics_steps(cfg: &RunConfig, key: &str, sim: &SimRigConfig) -> 
     ))
 }
 
-fn leader_limits(r: &LeaderRig) -> [(f64, f64); 6] {
-    // Soft limits 1 mm inside the stroke's end stops.
+/// The leader's soft limits: `margin_m` inside each leg's stroke end stops (the sim
+/// file's `host.soft_limit_margin_m`).
+pub fn leader_limits(r: &LeaderRig, margin_m: f64) -> [(f64, f64); 6] {
     [(
-        r.actuator.min_length_m + 1e-3,
-        r.actuator.max_length_m - 1e-3,
+        r.actuator.min_length_m + margin_m,
+        r.actuator.max_length_m - margin_m,
     ); 6]
 }
 
-fn follower_limits(r: &FollowerRig) -> [(f64, f64); 6] {
-    // Soft limits 2° inside the hard stops of Table IV (in the plant's frames).
+/// The follower's soft limits: `margin_deg` inside each joint's hard stops (Table IV, in
+/// the plant's frames; the sim file's `host.soft_limit_margin_deg`).
+pub fn follower_limits(r: &FollowerRig, margin_deg: f64) -> [(f64, f64); 6] {
     core::array::from_fn(|i| {
         let j = &r.joints[i];
         (
-            (j.min_deg + 2.0).to_radians(),
-            (j.max_deg - 2.0).to_radians(),
+            (j.min_deg + margin_deg).to_radians(),
+            (j.max_deg - margin_deg).to_radians(),
         )
     })
+}
+
+/// A margin that leaves an axis no travel is refused, naming the sim file and the key.
+fn check_margins(rigs: &Rigs) -> anyhow::Result<()> {
+    let leader = leader_limits(&rigs.leader, rigs.leader_sim.file.host.leader_margin_m());
+    let follower = follower_limits(
+        &rigs.follower,
+        rigs.follower_sim.file.host.follower_margin_deg(),
+    );
+    for (sim, key, limits) in [
+        (&rigs.leader_sim, "host.soft_limit_margin_m", leader),
+        (&rigs.follower_sim, "host.soft_limit_margin_deg", follower),
+    ] {
+        if let Some(axis) = limits.iter().position(|(lo, hi)| lo >= hi) {
+            return Err(anyhow!(
+                "{}: key `{key}`: a margin that leaves axis {} some travel between its soft \
+                 limits, found none ({:.4} ≥ {:.4} in the axis' unit)",
+                sim.origin.display(),
+                axis + 1,
+                limits[axis].0,
+                limits[axis].1
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn configs_for(cfg: &RunConfig, rigs: &Rigs) -> (RigBusConfig, RigBusConfig) {
@@ -119,7 +148,7 @@ fn configs_for(cfg: &RunConfig, rigs: &Rigs) -> (RigBusConfig, RigBusConfig) {
         AxisKind::Linear,
         rigs.leader_sim.file.node_ids,
         rigs.leader_sim.file.encoder_counts_per_rev,
-        leader_limits(&rigs.leader),
+        leader_limits(&rigs.leader, rigs.leader_sim.file.host.leader_margin_m()),
         cfg.leader.max_step,
         cfg.mode(),
         cfg.run.period_us,
@@ -131,7 +160,10 @@ fn configs_for(cfg: &RunConfig, rigs: &Rigs) -> (RigBusConfig, RigBusConfig) {
         AxisKind::Rotary,
         rigs.follower_sim.file.node_ids,
         rigs.follower_sim.file.encoder_counts_per_rev,
-        follower_limits(&rigs.follower),
+        follower_limits(
+            &rigs.follower,
+            rigs.follower_sim.file.host.follower_margin_deg(),
+        ),
         cfg.follower.max_step,
         cfg.mode(),
         cfg.run.period_us,
@@ -247,11 +279,21 @@ fn out_dir(cfg: &RunConfig, out: Option<PathBuf>) -> anyhow::Result<PathBuf> {
     Ok(dir)
 }
 
-fn plan(cfg: &RunConfig) -> RunPlan {
+/// The run's timing: the enable time-out is the longer of the two rig files'
+/// `host.enable_timeout_s`, in whole SYNC periods (both rigs are enabled together).
+fn plan(cfg: &RunConfig, rigs: &Rigs) -> RunPlan {
+    let period_s = cfg.run.period_us as f64 * 1e-6;
+    let timeout_s = rigs
+        .leader_sim
+        .file
+        .host
+        .enable_timeout_s
+        .max(rigs.follower_sim.file.host.enable_timeout_s);
     RunPlan {
-        period_s: cfg.run.period_us as f64 * 1e-6,
+        period_s,
         phase_duration_s: cfg.run.phase_duration_s,
-        enable_timeout_cycles: 500,
+        // Less a hair, so that 1 s / 2 ms is 500 periods, not 501 by a rounding error.
+        enable_timeout_cycles: (timeout_s / period_s - 1e-9).ceil().max(1.0) as usize,
         placement: cfg.run.placement,
     }
 }
@@ -326,7 +368,7 @@ async fn host_part<A: CanBus, B: CanBus>(
         &mut follower,
         &model,
         &cfg.run.dampings,
-        &plan(cfg),
+        &plan(cfg, rigs),
         out,
         stop,
         settings,

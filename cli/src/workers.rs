@@ -46,6 +46,7 @@ pub struct SimFigures {
     pub limits: LimitReport,
 }
 
+/// A rig's peak figures and limit report, with its simulator's traffic.
 pub fn figures<P: Plant>(sim: &SimRig<P>, runner: &RunnerStats) -> SimFigures {
     let rig = &sim.stats();
     SimFigures {

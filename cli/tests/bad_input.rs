@@ -172,6 +172,42 @@ fn a_bad_sim_file_names_the_sim_file_and_its_key() {
 }
 
 #[test]
+fn host_settings_of_a_rig_file_name_the_file_and_the_key() {
+    // A margin that leaves a leg no travel between its soft limits.
+    let s = Setup::new(|c| c.to_string())
+        .with_leader_sim(|t| t.replace("soft_limit_margin_m = 0.001", "soft_limit_margin_m = 0.2"));
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "leader-sim.toml",
+            "key `host.soft_limit_margin_m`",
+            "axis 1",
+        ],
+    );
+    // The follower's margin is in degrees; a length there is the wrong rig's key.
+    let s = Setup::new(|c| c.to_string()).with_follower_sim(|t| {
+        t.replace("soft_limit_margin_deg = 2.0", "soft_limit_margin_m = 0.001")
+    });
+    refused(
+        &demo(&s),
+        &s,
+        &[
+            "follower-sim.toml",
+            "host.soft_limit_margin_m",
+            "soft_limit_margin_deg",
+        ],
+    );
+    let s = Setup::new(|c| c.to_string())
+        .with_leader_sim(|t| t.replace("enable_timeout_s = 1.0", "enable_timeout_s = 0.0"));
+    refused(
+        &demo(&s),
+        &s,
+        &["leader-sim.toml", "host.enable_timeout_s", "> 0"],
+    );
+}
+
+#[test]
 fn a_node_id_the_bus_cannot_have_is_refused_before_any_frame() {
     // 127 is the host's heartbeat id: only the rig bus check can see it, and it runs
     // before the simulators start.

@@ -12,11 +12,6 @@
 //! firmware's own object dictionary the rated current and torque (0x6075/0x6076) that
 //! bring-up reads. It lives in the CLI because the drivers crate cannot read rig files.
 
-// The run-configuration module of `tether` itself, so both build the rig buses one way.
-#[allow(dead_code)]
-#[path = "../config.rs"]
-mod config;
-
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -29,7 +24,7 @@ use tether_firmware_sim::sim::rig::SimRig;
 use tether_hal::axis::AxisKind;
 use tether_models::plant::Plant;
 
-use config::{rig_bus_from_plant, RigSection, RunConfig};
+use tether_cli::config::{rig_bus_from_plant, RigSection, RunConfig};
 
 /// The command that regenerates the committed files.
 const REGENERATE: &str = "cargo run -p tether-cli --bin tether-dbc -- --out-dir docs/dbc";

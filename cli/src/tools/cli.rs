@@ -10,7 +10,9 @@ use tether_canopen::NodeId;
 use super::drive::{self, DriveError, Jog};
 use super::sdo::{self as sdo_tool, WriteError};
 use super::{open_probe, scan as scan_tool};
-use crate::{DriveAction, Failure, SdoOp};
+use clap::Subcommand;
+
+use crate::Failure;
 
 /// Longest jog the tool allows, s.
 const MAX_JOG_S: f64 = 30.0;
@@ -225,4 +227,73 @@ mod tests {
         assert!(jog_request(f64::NAN, 4096, 1.0, 300.0, host, t).is_err());
         assert!(jog_request(100.0, 0, 1.0, 300.0, host, t).is_err());
     }
+}
+
+/// What `tether drive` does.
+#[derive(Subcommand, Debug)]
+pub enum DriveAction {
+    /// State, mode, error code and actual values.
+    Status {
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Zero-speed velocity mode, then Operation enabled (needs --allow-motion).
+    Enable {
+        /// Say that the drive may be energised.
+        #[arg(long)]
+        allow_motion: bool,
+    },
+    /// Down to Switch on disabled.
+    Disable,
+    /// Clear a fault (controlword bit 7 edge).
+    FaultReset,
+    /// Run at a bounded motor speed for a bounded time, then stop and disable (needs
+    /// --allow-motion; Ctrl-C stops it).
+    Jog {
+        /// Motor speed, rpm (sign = direction).
+        #[arg(long, allow_hyphen_values = true)]
+        rpm: f64,
+        /// Encoder counts per motor revolution (the drive's position unit).
+        #[arg(long)]
+        counts_per_rev: u32,
+        /// How long, s (at most 30).
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// Refuse speeds above this, rpm.
+        #[arg(long, default_value_t = 300.0)]
+        max_rpm: f64,
+        /// Node id whose heartbeat the tool sends (the host's, as the drives expect it).
+        #[arg(long, default_value = "0x7F", value_parser = super::parse_node)]
+        host_node: tether_canopen::NodeId,
+        /// Say that the drive may move.
+        #[arg(long)]
+        allow_motion: bool,
+    },
+}
+
+/// What `tether sdo` does.
+#[derive(Subcommand, Debug)]
+pub enum SdoOp {
+    /// Upload INDEX[:SUB].
+    Read {
+        /// Object, e.g. 0x6041 or 1018:2.
+        #[arg(value_parser = super::object::parse_address)]
+        address: (u16, u8),
+        /// Wire type (default: from Tether's drive dictionary, else hex bytes).
+        #[arg(long = "type", value_enum)]
+        ty: Option<super::object::WireType>,
+    },
+    /// Download VALUE to INDEX[:SUB].
+    Write {
+        /// Object.
+        #[arg(value_parser = super::object::parse_address)]
+        address: (u16, u8),
+        /// Value (decimal, 0x hex, a number for f32, text for str, hex digits for hex).
+        #[arg(allow_hyphen_values = true)]
+        value: String,
+        /// Wire type (default: from Tether's drive dictionary; required otherwise).
+        #[arg(long = "type", value_enum)]
+        ty: Option<super::object::WireType>,
+    },
 }

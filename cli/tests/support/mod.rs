@@ -73,6 +73,11 @@ impl Setup {
         self.with_file("leader-sim.toml", edit)
     }
 
+    /// Edit `follower-sim.toml`.
+    pub fn with_follower_sim(self, edit: impl FnOnce(&str) -> String) -> Setup {
+        self.with_file("follower-sim.toml", edit)
+    }
+
     /// Edit `leader.toml` (the Stewart plant).
     pub fn with_leader_plant(self, edit: impl FnOnce(&str) -> String) -> Setup {
         self.with_file("leader.toml", edit)

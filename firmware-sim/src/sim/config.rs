@@ -215,6 +215,91 @@ pub struct SimRigFile {
     /// Parameters per drive, six of them, in axis order (or give `drive`).
     #[serde(default)]
     pub drives: Option<Vec<DriveParams>>,
+    /// What the host keeps to on this rig (section `[host]`).
+    #[serde(default)]
+    pub host: HostSettings,
+}
+
+/// What the host keeps to on a rig (sim file section `[host]`): how far inside the plant's
+/// travel its soft limits sit (0x607D, and the set points it refuses), and how long the
+/// drives may take to reach Operation enabled. The margin's unit is the rig's: metres of
+/// leg stroke on the leader, degrees of joint travel on the follower.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostSettings {
+    /// Leader: soft limits this far inside each leg's stroke end stops, m.
+    #[serde(default)]
+    pub soft_limit_margin_m: Option<f64>,
+    /// Follower: soft limits this far inside each joint's hard stops, degrees.
+    #[serde(default)]
+    pub soft_limit_margin_deg: Option<f64>,
+    /// Time every drive may take from the enable request to Operation enabled, s.
+    #[serde(default = "default_enable_timeout_s")]
+    pub enable_timeout_s: f64,
+}
+
+/// The margins when a file gives none: 1 mm of leg stroke, 2° of joint travel.
+pub const DEFAULT_SOFT_LIMIT_MARGIN_M: f64 = 1e-3;
+/// See [`DEFAULT_SOFT_LIMIT_MARGIN_M`].
+pub const DEFAULT_SOFT_LIMIT_MARGIN_DEG: f64 = 2.0;
+
+fn default_enable_timeout_s() -> f64 {
+    1.0
+}
+
+impl Default for HostSettings {
+    fn default() -> Self {
+        HostSettings {
+            soft_limit_margin_m: None,
+            soft_limit_margin_deg: None,
+            enable_timeout_s: default_enable_timeout_s(),
+        }
+    }
+}
+
+impl HostSettings {
+    /// The leader's margin, m.
+    pub fn leader_margin_m(&self) -> f64 {
+        self.soft_limit_margin_m
+            .unwrap_or(DEFAULT_SOFT_LIMIT_MARGIN_M)
+    }
+
+    /// The follower's margin, degrees.
+    pub fn follower_margin_deg(&self) -> f64 {
+        self.soft_limit_margin_deg
+            .unwrap_or(DEFAULT_SOFT_LIMIT_MARGIN_DEG)
+    }
+
+    fn validate_for(&self, kind: RigKind, p: &mut Vec<(String, String)>) {
+        let (given, other, unit) = match kind {
+            RigKind::Leader => (
+                ("host.soft_limit_margin_m", self.soft_limit_margin_m),
+                ("host.soft_limit_margin_deg", self.soft_limit_margin_deg),
+                "m of leg stroke",
+            ),
+            RigKind::Follower => (
+                ("host.soft_limit_margin_deg", self.soft_limit_margin_deg),
+                ("host.soft_limit_margin_m", self.soft_limit_margin_m),
+                "degrees of joint travel",
+            ),
+        };
+        if other.1.is_some() {
+            p.push((
+                other.0.into(),
+                format!("not for this rig: its margin is `{}`, in {unit}", given.0),
+            ));
+        }
+        if let Some(m) = given.1 {
+            require_non_negative(p, given.0, m);
+        }
+        require_positive(p, "host.enable_timeout_s", self.enable_timeout_s);
+        if self.enable_timeout_s > 60.0 {
+            p.push((
+                "host.enable_timeout_s".into(),
+                format!("at most 60 s, found {}", self.enable_timeout_s),
+            ));
+        }
+    }
 }
 
 impl SimRigFile {
@@ -377,6 +462,7 @@ impl Validate for SimRigFile {
             )),
         }
         self.faults.validate_for(&self.node_ids, p);
+        self.host.validate_for(self.rig, p);
     }
 }
 
