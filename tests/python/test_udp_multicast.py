@@ -421,6 +421,16 @@ def test_lockstep_hil_across_processes_equals_the_in_process_demo(tmp_path):
         assert a["heartbeats"] > 0 and a["nmt"] == "Operational", a
         assert a["pdos"] > 100 and "Operation enabled" in a["states_seen"], a
     frames = {b["rig"]: b["frames"] for b in metrics["buses"]}
+    # What tether-monitor did not read it counted lost (the kernel's drops of its socket):
+    # read + lost is every frame of the leader's bus while it listened, which is every
+    # frame the host saw (logged) plus the boot-ups and heartbeats before and after.
+    with open(out / "bus-leader.log") as f:
+        host_frames = sum(1 for _ in f)
+    assert isinstance(seen["lost_frames"], int), seen["lost_frames_why"]
+    heard = seen["frames"] + seen["lost_frames"]
+    assert host_frames <= heard <= host_frames + 200, (seen["frames"], seen["lost_frames"],
+                                                       host_frames)
     log(f"lock-step HIL over udp-multicast in {secs:.1f} s: frames {frames} (tether-monitor "
-        f"read {seen['frames']} of the leader's); "
+        f"read {seen['frames']} of the leader's and counted {seen['lost_frames']} lost); "
         + "; ".join(line for line in sim_log.read_text().splitlines() if "summary" in line))
+

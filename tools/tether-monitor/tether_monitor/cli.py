@@ -17,7 +17,7 @@ import time
 from . import __version__
 from .monitor import Monitor
 from .rig import find_dbc, load_rig
-from .sources import from_bus, from_log
+from .sources import Losses, from_bus, from_log
 from .table import render, snapshot
 
 CLEAR = "\x1b[H\x1b[2J"
@@ -65,6 +65,7 @@ def main(argv=None):
         print(f"tether-monitor: {e}", file=sys.stderr)
         return 2
     mon = Monitor(rig, bitrate=args.bitrate, window_s=args.window, keep_series=bool(args.plot))
+    losses = None
     if args.log:
         source = f"log {args.log}"
         frames = from_log(args.log, realtime=args.realtime, speed=args.speed)
@@ -72,8 +73,10 @@ def main(argv=None):
         source = f"{args.interface} {args.channel}"
         if args.port is not None:
             source += f" port {args.port}"
+        losses = Losses()
+        mon.losses = losses
         frames = from_bus(args.interface, args.channel, args.duration, args.bitrate,
-                          port=args.port,
+                          port=args.port, losses=losses,
                           announce=lambda: print(f"tether-monitor: listening on {source} "
                                                  "(Ctrl-C to stop)", file=sys.stderr, flush=True))
     live = sys.stdout.isatty() and not args.once
@@ -87,10 +90,23 @@ def main(argv=None):
                 sys.stdout.flush()
                 next_draw = time.monotonic() + args.refresh
     except KeyboardInterrupt:
-        pass
+        if losses is not None:
+            # A live bus: read what its socket already holds (neither lost nor read yet),
+            # so that read + lost is all the bus carried while it listened.
+            try:
+                msg = frames.throw(KeyboardInterrupt)
+                while True:
+                    if msg is not None:
+                        mon.feed(msg)
+                    msg = next(frames)
+            except (StopIteration, KeyboardInterrupt):
+                pass
     except (OSError, ValueError) as e:  # an unreadable log line, a bus that will not open
         print(f"tether-monitor: {source}: {e}", file=sys.stderr)
         return 2
+    finally:
+        if hasattr(frames, "close"):
+            frames.close()  # the bus closes, and the loss count is read a last time
     sys.stdout.write((CLEAR if live else "") + render(mon, source))
     if args.plot:
         from .plot import draw  # matplotlib only when asked for

@@ -89,6 +89,8 @@ class Monitor:
         self.decode_errors = 0
         self.error_frames = 0
         self.fd_frames = 0
+        # A sources.Losses for a live bus (what it lost before it was read), else None.
+        self.losses = None
         self.bits_exact = 0
         self.bits_worst = 0
         self.peak = (0.0, 0.0)  # peak window load, exact and worst-case, fraction

@@ -35,6 +35,15 @@ def rows(mon):
     return out
 
 
+def _lost(mon):
+    losses = getattr(mon, "losses", None)
+    if losses is None:
+        return ""
+    if losses.count is None:
+        return "; lost frames unknown (" + losses.why + ")"
+    return f"; lost {losses.count} datagrams before they were read (kernel count)"
+
+
 def render(mon, source):
     """The whole table as text."""
     exact, worst, fps = mon.load()
@@ -43,7 +52,7 @@ def render(mon, source):
         f"tether-monitor: rig {mon.rig.name}, {source}, t = {mon.elapsed():.3f} s",
         f"frames {mon.frames} ({mon.unknown} not in the DBC, {mon.decode_errors} undecodable"
         + (f", {mon.fd_frames} CAN FD counted as classic" if mon.fd_frames else "")
-        + f"), error frames {mon.error_frames}",
+        + f"), error frames {mon.error_frames}" + _lost(mon),
         f"bus load at {mon.bitrate / 1000:g} kbit/s over the last {mon.window.window_s:g} s: "
         f"{100 * exact:.1f} % ({100 * worst:.1f} % with worst-case stuffing), {fps:.0f} frames/s; "
         f"peak {100 * mon.peak[0]:.1f} % ({100 * mon.peak[1]:.1f} %), "
@@ -69,6 +78,9 @@ def snapshot(mon, source):
         "unknown_frames": mon.unknown,
         "undecodable_frames": mon.decode_errors,
         "error_frames": mon.error_frames,
+        # None: a log, or a live bus whose losses cannot be known (`lost_frames_why`).
+        "lost_frames": getattr(getattr(mon, "losses", None), "count", None),
+        "lost_frames_why": getattr(getattr(mon, "losses", None), "why", "read from a log"),
         "bitrate_bit_s": mon.bitrate,
         "bits": {"exact": mon.bits_exact, "worst_case": mon.bits_worst},
         "load": {"window_s": mon.window.window_s, "exact": exact, "worst_case": worst,
