@@ -310,3 +310,55 @@ fn drive_table_generates() {
             .collect::<Vec<_>>()
     );
 }
+
+#[test]
+fn power_on_values_replace_the_defaults_they_name_and_nothing_else() {
+    let mut s = String::new();
+    let values = [
+        (0x2000, 0, Value::F32(2.25)),
+        (0x6041, 0, Value::U16(0x240)),
+    ];
+    write_eds_with(&mut s, &MINIMAL, &values, &info()).unwrap();
+    assert!(section(&s, "2000").contains(&"DefaultValue=2.25"));
+    assert!(section(&s, "6041").contains(&"DefaultValue=576"));
+    assert!(section(&s, "1001").contains(&"DefaultValue=0"), "untouched");
+    let plain = eds(&MINIMAL).unwrap();
+    let changed = plain.lines().zip(s.lines()).filter(|(a, b)| a != b).count();
+    assert_eq!(
+        (changed, plain.lines().count()),
+        (2, s.lines().count()),
+        "two lines"
+    );
+}
+
+#[test]
+fn power_on_values_must_name_an_entry_and_fit_its_type() {
+    let mut s = String::new();
+    assert_eq!(
+        write_eds_with(&mut s, &MINIMAL, &[(0x2001, 0, Value::F32(1.0))], &info()),
+        Err(EdsError::NoSuchEntry {
+            index: 0x2001,
+            sub: 0
+        })
+    );
+    assert_eq!(
+        write_eds_with(&mut s, &MINIMAL, &[(0x2000, 0, Value::U32(1))], &info()),
+        Err(EdsError::BadValue {
+            index: 0x2000,
+            sub: 0
+        })
+    );
+    assert_eq!(
+        write_eds_with(
+            &mut s,
+            &MINIMAL,
+            &[(0x2000, 0, Value::F32(f32::NAN))],
+            &info()
+        ),
+        Err(EdsError::BadValue {
+            index: 0x2000,
+            sub: 0
+        })
+    );
+    assert!(s.is_empty(), "nothing written on an error");
+}
