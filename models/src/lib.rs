@@ -15,5 +15,6 @@ pub mod math;
 pub mod motor;
 pub mod plant;
 pub mod puma;
+pub mod rng;
 pub mod spd6;
 pub mod stewart;

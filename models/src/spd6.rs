@@ -63,15 +63,9 @@ mod tests {
     use nalgebra::Cholesky;
 
     fn spd(seed: u64) -> Matrix6<f64> {
-        // A = Bᵀ B + εI from a small deterministic generator.
-        let mut s = seed;
-        let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
-        let b = Matrix6::from_fn(|_, _| next());
+        // A = Bᵀ B + εI from the project's seeded generator.
+        let mut g = crate::rng::SplitMix64::new(seed);
+        let b = Matrix6::from_fn(|_, _| g.symmetric());
         b.transpose() * b + Matrix6::identity() * 1e-3
     }
 

@@ -7,14 +7,10 @@ use nalgebra::{Matrix6, Vector6};
 use tether_models::puma::PumaDynamics;
 
 /// splitmix64, so tests need no rand dependency and stay reproducible.
-struct Rng(u64);
+struct Rng(tether_models::rng::SplitMix64);
 impl Rng {
     fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        self.0.unit()
     }
     fn vec6(&mut self, half_range: f64) -> Vector6<f64> {
         Vector6::from_fn(|_, _| (2.0 * self.next_f64() - 1.0) * half_range)
@@ -112,7 +108,7 @@ fn gravity_at_the_zero_pose_matches_a_hand_calculation() {
 #[test]
 fn mass_matrix_is_symmetric_positive_definite_at_random_configurations() {
     let d = PumaDynamics::armstrong();
-    let mut rng = Rng(1);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(1));
     for _ in 0..200 {
         let q = rng.vec6(3.0);
         let m = d.mass_matrix(&q);
@@ -132,7 +128,7 @@ fn mass_matrix_is_symmetric_positive_definite_at_random_configurations() {
 #[test]
 fn mass_matrix_columns_are_rnea_with_unit_accelerations() {
     let d = PumaDynamics::armstrong();
-    let mut rng = Rng(2);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(2));
     let q = rng.vec6(2.0);
     let cfg = d.configure(&q);
     let m = d.mass_matrix_at(&cfg);
@@ -147,7 +143,7 @@ fn mass_matrix_columns_are_rnea_with_unit_accelerations() {
 #[test]
 fn inverse_dynamics_of_forward_dynamics_returns_the_torques() {
     let d = PumaDynamics::armstrong();
-    let mut rng = Rng(3);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(3));
     for _ in 0..100 {
         let (q, qd) = (rng.vec6(3.0), rng.vec6(2.0));
         let tau = rng.vec6(50.0);
@@ -160,7 +156,7 @@ fn inverse_dynamics_of_forward_dynamics_returns_the_torques() {
 #[test]
 fn coriolis_matrix_reproduces_rnea_and_is_christoffel() {
     let d = PumaDynamics::armstrong();
-    let mut rng = Rng(4);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(4));
     for _ in 0..50 {
         let (q, qd) = (rng.vec6(3.0), rng.vec6(2.0));
         let c = d.coriolis_matrix(&q, &qd);
@@ -176,7 +172,7 @@ fn coriolis_matrix_reproduces_rnea_and_is_christoffel() {
 #[test]
 fn mass_matrix_partials_match_finite_differences() {
     let d = PumaDynamics::armstrong();
-    let mut rng = Rng(5);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(5));
     let q = rng.vec6(2.5);
     let partials = d.mass_matrix_partials(&q);
     let h = 1e-6;
@@ -192,7 +188,7 @@ fn mass_matrix_partials_match_finite_differences() {
 fn m_dot_minus_two_c_is_skew_symmetric() {
     // Ṁ by central differences of M along q̇, C from the Christoffel symbols.
     let d = PumaDynamics::armstrong();
-    let mut rng = Rng(6);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(6));
     for _ in 0..20 {
         let (q, qd) = (rng.vec6(3.0), rng.vec6(2.0));
         let h = 1e-6;

@@ -8,14 +8,10 @@ use tether_models::puma::dh::PAPER_FROM_STANDARD;
 use tether_models::puma::kinematics::omega_from_rpy_rates;
 use tether_models::puma::DhChain;
 
-struct Rng(u64);
+struct Rng(tether_models::rng::SplitMix64);
 impl Rng {
     fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        self.0.unit()
     }
     fn vec6(&mut self, half_range: f64) -> Vector6<f64> {
         Vector6::from_fn(|_, _| (2.0 * self.next_f64() - 1.0) * half_range)
@@ -41,7 +37,7 @@ fn fd_jacobian(chain: &DhChain, q: &Vector6<f64>) -> nalgebra::Matrix6<f64> {
 
 #[test]
 fn jacobian_matches_finite_differences_for_both_presets() {
-    let mut rng = Rng(11);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(11));
     for chain in [
         DhChain::paper(),
         DhChain::standard().with_tool(0.0565),
@@ -90,7 +86,7 @@ fn the_paper_chain_is_the_standard_arm_with_another_zero() {
     let mut std_no_a3 = DhChain::standard().with_tool(0.0565);
     std_no_a3.links[2].a_m = 0.0;
     let paper = DhChain::paper();
-    let mut rng = Rng(12);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(12));
     for _ in 0..200 {
         let q = rng.vec6(3.1);
         let a = std_no_a3.tool_pose(&q);

@@ -5,15 +5,10 @@ use nalgebra::{Matrix6, SymmetricEigen, Vector6};
 use tether_models::stewart::dynamics::pose_to_twist_matrix;
 use tether_models::stewart::{LeaderDynamics, LeaderRig, Legs, Pose, PoseRate, Workspace};
 
-struct Rng(u64);
+struct Rng(tether_models::rng::SplitMix64);
 impl Rng {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        self.0.symmetric()
     }
     fn vec(&mut self, scale: &Vector6<f64>) -> Vector6<f64> {
         Vector6::from_fn(|i, _| self.next() * scale[i])
@@ -37,7 +32,7 @@ fn rate_scale() -> Vector6<f64> {
 #[test]
 fn mass_matrix_is_spd_and_is_the_hessian_of_kinetic_energy() {
     let (_, dy, ws) = model();
-    let mut rng = Rng(10);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(10));
     let e = |i: usize| Vector6::from_fn(|k, _| if k == i { 1.0 } else { 0.0 });
     let mut cond_max = 0.0f64;
     for _ in 0..100 {
@@ -95,7 +90,7 @@ fn bias_forces_satisfy_lagranges_equations() {
     for (name, rig) in variants() {
         let dy = LeaderDynamics::new(&rig);
         let ws = Workspace::new(&rig.workspace);
-        let mut rng = Rng(11);
+        let mut rng = Rng(tether_models::rng::SplitMix64::new(11));
         let mut worst = 0.0f64;
         for n in 0..60 {
             let q = rng.vec(&ws.half_widths);
@@ -130,7 +125,7 @@ fn bias_forces_satisfy_lagranges_equations() {
 #[test]
 fn inverse_dynamics_inverts_forward_dynamics() {
     let (_, dy, ws) = model();
-    let mut rng = Rng(13);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(13));
     let mut worst = 0.0f64;
     for _ in 0..200 {
         let q = rng.vec(&ws.half_widths);
@@ -147,7 +142,7 @@ fn inverse_dynamics_inverts_forward_dynamics() {
 #[test]
 fn twist_and_pose_mass_matrices_agree() {
     let (_, dy, ws) = model();
-    let mut rng = Rng(14);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(14));
     let q = rng.vec(&ws.half_widths);
     let qd = rng.vec(&rate_scale());
     let legs = Legs::new(dy.geometry(), &q);

@@ -9,15 +9,10 @@ use tether_models::stewart::{
 };
 
 /// Deterministic uniform numbers in [-1, 1) (splitmix64).
-struct Rng(u64);
+struct Rng(tether_models::rng::SplitMix64);
 impl Rng {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        self.0.symmetric()
     }
     fn pose_in(&mut self, ws: &Workspace) -> Pose {
         Pose::from_fn(|i, _| self.next() * ws.half_widths[i])
@@ -59,7 +54,7 @@ fn neutral_legs_are_equal_and_0_2485_m_long() {
 #[test]
 fn ik_units_are_unit_and_legs_close_the_loop() {
     let (_, g, _, ws) = setup();
-    let mut rng = Rng(1);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(1));
     for _ in 0..200 {
         let pose = rng.pose_in(&ws);
         let legs = Legs::new(&g, &pose);
@@ -77,7 +72,7 @@ fn ik_units_are_unit_and_legs_close_the_loop() {
 #[test]
 fn inverse_jacobian_matches_finite_differences_of_ik() {
     let (_, g, _, ws) = setup();
-    let mut rng = Rng(2);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(2));
     let h = 1e-6;
     for _ in 0..50 {
         let pose = rng.pose_in(&ws);
@@ -113,7 +108,7 @@ fn inverse_jacobian_matches_finite_differences_of_ik() {
 #[test]
 fn fk_inverts_ik_across_the_workspace() {
     let (_, g, s, ws) = setup();
-    let mut rng = Rng(3);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(3));
     let opts = FkOptions::default();
     let mut worst_iters = 0;
     for _ in 0..500 {
@@ -190,7 +185,7 @@ fn stroke_covers_the_workspace_box() {
         });
         visit(&pose);
     }
-    let mut rng = Rng(4);
+    let mut rng = Rng(tether_models::rng::SplitMix64::new(4));
     for _ in 0..20_000 {
         visit(&rng.pose_in(&ws));
     }

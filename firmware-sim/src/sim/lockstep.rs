@@ -27,6 +27,7 @@ use tether_hal::can::{Frame, Id};
 use tether_hal::time::Duration;
 use tether_hal::Instant;
 use tether_models::plant::Plant;
+use tether_models::rng::SplitMix64;
 
 use super::rig::SimRig;
 use super::runner::{RunnerStats, SimError};
@@ -40,10 +41,10 @@ pub enum Events {
     AtNextSync,
 }
 
-/// SplitMix64: a tiny deterministic generator for the drop decisions.
+/// Which frames are lost: each a draw of a seeded [`SplitMix64`] against the rate.
 #[derive(Clone, Copy, Debug)]
 pub struct Drops {
-    state: u64,
+    rng: SplitMix64,
     rate: f64,
 }
 
@@ -55,20 +56,15 @@ impl Drops {
         } else {
             rate.clamp(0.0, 1.0)
         };
-        Drops { state: seed, rate }
+        Drops {
+            rng: SplitMix64::new(seed),
+            rate,
+        }
     }
 
     /// Whether the next frame is lost (a rate of 0 draws nothing).
     pub fn drop_next(&mut self) -> bool {
-        if self.rate <= 0.0 {
-            return false;
-        }
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 11) as f64 * (1.0 / (1u64 << 53) as f64)) < self.rate
+        self.rate > 0.0 && self.rng.unit() < self.rate
     }
 }
 

@@ -7,6 +7,7 @@
 //! encoder keeps its count, a current-sense offset looks like an over-current.
 
 use core::convert::Infallible;
+use tether_models::rng::SplitMix64;
 
 use tether_hal::peripheral::{
     CurrentSense, EncoderCounter, ErrorType, OutputPin, SetDutyCycle, SupplySense,
@@ -128,7 +129,7 @@ pub struct SimCurrentSense {
     value_a: f32,
     full_scale_a: f32,
     noise_a: f32,
-    rng: u64,
+    rng: SplitMix64,
     /// Fault injection: added to every reading, A.
     pub offset_a: f32,
 }
@@ -141,7 +142,7 @@ impl SimCurrentSense {
             value_a: 0.0,
             full_scale_a: full_scale_a.abs().max(1e-3),
             noise_a,
-            rng: seed | 1,
+            rng: SplitMix64::new(seed),
             offset_a: 0.0,
         }
     }
@@ -153,13 +154,8 @@ impl SimCurrentSense {
         self.value_a = crate::control::flush_subnormal(current_a as f32);
     }
 
-    // xorshift64*: tiny, deterministic, good enough for sensor noise.
     fn next_uniform(&mut self) -> f32 {
-        self.rng ^= self.rng >> 12;
-        self.rng ^= self.rng << 25;
-        self.rng ^= self.rng >> 27;
-        let x = self.rng.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        ((x >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        self.rng.symmetric() as f32
     }
 }
 
