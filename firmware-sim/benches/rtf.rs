@@ -13,7 +13,10 @@
 //!   from another state and input: a difference of two runs, which once came out at
 //!   1.9 ms against 9–31 ms in others.) Each timed step costs two clock reads; their cost
 //!   is measured and taken off the plants' share, and the run's state fingerprint must
-//!   equal the plain run's (the timing changes no arithmetic).
+//!   equal the plain run's (the timing changes no arithmetic). The shares are wall time
+//!   (a thread CPU-time read is a system call, dearer than a plant step's share of it):
+//!   the bench prints the run's CPU time beside its wall time, and says so when other
+//!   processes took the CPU for more than a tenth of the run.
 //!
 //! Target: ≥ 50× real time. Set `RTF_SECONDS` for a longer run (default 2 s simulated).
 //! Each figure is given against wall time and against this thread's CPU time (Linux
@@ -166,6 +169,8 @@ fn clock_read_ns() -> f64 {
 /// Where the time of the sans-I/O run goes, per simulated second, ms of wall time.
 struct Breakdown {
     total_ms: f64,
+    /// The same run's CPU time of this thread (the rest are wall figures).
+    total_cpu_ms: f64,
     leader_ms: f64,
     follower_ms: f64,
     leader_step_ns: f64,
@@ -191,7 +196,7 @@ fn breakdown(seconds: f64) -> Breakdown {
         sync_cycle(&mut l, &sync);
         sync_cycle(&mut f, &sync);
     }
-    let (wall, _) = watch.stop();
+    let (wall, cpu) = watch.stop();
     // A timed interval holds about one clock read besides the step.
     let share = |p: (u64, u64), p0: (u64, u64)| {
         let steps = (p.1 - p0.1) as f64;
@@ -202,6 +207,7 @@ fn breakdown(seconds: f64) -> Breakdown {
     let (follower_ms, follower_step_ns) = share((f.plant().step_ns, f.plant().steps), f0);
     Breakdown {
         total_ms: wall * 1e3 / seconds,
+        total_cpu_ms: cpu * 1e3 / seconds,
         leader_ms,
         follower_ms,
         leader_step_ns,
@@ -387,17 +393,28 @@ fn main() {
     let rest_ms = b.total_ms - b.leader_ms - b.follower_ms;
     println!(
         "rtf/breakdown per simulated second of one sans-I/O run, every plant step timed in \
-         place (wall; {:.0} ns per clock read taken off): total {:.1} ms = leader plant \
+         place (wall; {:.0} ns per clock read taken off): total {:.1} ms ({:.1} ms CPU time of \
+         the thread) = leader plant \
          {:.1} ms ({:.0} ns/step) + follower plant {:.1} ms ({:.0} ns/step) + drives, \
          protocol and coupling {rest_ms:.1} ms ({:.0} ns per drive tick)",
         b.clock_ns,
         b.total_ms,
+        b.total_cpu_ms,
         b.leader_ms,
         b.leader_step_ns,
         b.follower_ms,
         b.follower_step_ns,
         rest_ms * 1e6 / (12.0 * 10_000.0)
     );
+    let preempted = 1.0 - b.total_cpu_ms / b.total_ms;
+    if preempted > 0.1 {
+        println!(
+            "rtf/breakdown: the thread was off the CPU for {:.0} % of that run (other \
+             processes): the shares are of wall time and that time lands in whichever share \
+             was running; measure on a quiet machine",
+            preempted * 100.0
+        );
+    }
     if !quick && rtf < 50.0 {
         println!("rtf: below the 50x target");
     }
