@@ -108,6 +108,8 @@ if tier fmt "style: cargo fmt --check" cargo fmt --all -- --check; then
 	selftest_pid=$!
 	tier clippy "style: cargo clippy --workspace --all-targets -D warnings" \
 		cargo clippy --workspace --all-targets -- -D warnings
+	tier no-std "the drive firmware alone: cargo check -p tether-firmware-sim --no-default-features (no std, no simulator)" \
+		cargo check -p tether-firmware-sim --no-default-features --lib
 	tier build "test build: cargo test --workspace --no-run" test_build
 	tier release "release build of tether and tether-sim (no LTO) for the python, docs and vcan tiers" \
 		release_build
@@ -129,7 +131,7 @@ fi
 total_p=0 total_f=0 total_s=0 any_failed=0
 echo
 printf '%-14s %8s %8s %8s %8s  %s\n' tier passed failed skipped seconds result
-for name in fmt venv vcan-selftest clippy build release unit python udev vcan; do
+for name in fmt venv vcan-selftest clippy no-std build release unit python udev vcan; do
 	f="$logs/$name.result"
 	if [ ! -f "$f" ]; then
 		printf '%-14s %8s %8s %8s %8s  %s\n' "$name" - - - - "not run"
