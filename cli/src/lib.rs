@@ -1,13 +1,14 @@
 //! The composition root of `tether`, as a library: run configurations, rig files → rig
 //! bus configurations (soft limits, period checks, bus budgets), the in-process stepper
 //! wiring of `tether demo`, `tether run` over real buses, the bring-up tools, and what a
-//! run writes. The binaries (`tether`, `tether-dbc`) and the tests use it; nothing here is
+//! run writes. The binary (`tether`) and the tests use it; nothing here is
 //! copied elsewhere.
 
 pub mod bus_log;
 pub mod busload;
 pub mod config;
 pub mod experiment;
+pub mod gen;
 pub mod observer;
 pub mod outcome;
 pub mod rigs;

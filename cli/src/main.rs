@@ -21,7 +21,7 @@ use std::sync::Arc;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
-use tether_cli::{busload, config, outcome, rigs, signals, tools, workers, Failure};
+use tether_cli::{busload, config, gen, outcome, rigs, signals, tools, workers, Failure};
 
 /// Teleoperate a PUMA 560 follower from a Stewart-platform leader over CANopen.
 #[derive(Parser, Debug)]
@@ -132,6 +132,12 @@ enum Command {
         #[arg(long, default_value_t = 500, global = true)]
         sdo_timeout_ms: u64,
     },
+    /// Generate a bus description from the code: the DBC of each rig bus (`dbc`), or the
+    /// drive's EDS (`eds`).
+    Gen {
+        #[command(subcommand)]
+        what: Gen,
+    },
     /// Bits per cycle and bus load per bus for a configuration.
     BusLoad {
         /// Run configuration.
@@ -140,6 +146,26 @@ enum Command {
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+}
+
+/// What `tether gen` writes.
+#[derive(Subcommand, Debug)]
+enum Gen {
+    /// One DBC per rig bus, from the PDO layout and unit scaling the host uses.
+    Dbc {
+        /// Run configuration whose rigs to describe.
+        #[arg(long, default_value = "config/demo.toml")]
+        config: PathBuf,
+        /// Write DIR/leader.dbc and DIR/follower.dbc (default: print both).
+        #[arg(long, short = 'o')]
+        out_dir: Option<PathBuf>,
+    },
+    /// The drive's EDS (CiA 306), from its object dictionary and power-on values.
+    Eds {
+        /// Write FILE (default: standard output).
+        #[arg(long, short = 'o')]
+        output: Option<PathBuf>,
     },
 }
 
@@ -231,6 +257,12 @@ async fn dispatch(command: Command) -> Result<(), Failure> {
             };
             return rigs::run(&config, out, o, stop.clone()).await;
         }
+        Command::Gen { what } => match what {
+            Gen::Dbc { config, out_dir } => {
+                gen::write_dbc(&config, out_dir.as_deref()).map_err(Failure::BadInput)
+            }
+            Gen::Eds { output } => gen::write_eds(output.as_deref()).map_err(Failure::Run),
+        },
         Command::BusLoad { config, json } => bus_load(&config, json).map_err(Failure::BadInput),
         Command::Scan {
             bus,

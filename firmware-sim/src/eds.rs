@@ -9,7 +9,7 @@
 //! holds; the statusword and actual values are what it holds before its first update):
 //!
 //! ```sh
-//! cargo run -p tether-firmware-sim --bin tether-eds > docs/eds/tether-drive.eds
+//! cargo run -p tether-cli -- gen eds -o docs/eds/tether-drive.eds
 //! ```
 //!
 //! What the table does not say (file and vendor names, baud rates) comes from an
@@ -74,7 +74,7 @@ pub const CIA306_BAUD_RATES_KBIT: [u16; 8] = [10, 20, 50, 125, 250, 500, 800, 10
 
 /// The command that regenerates the committed drive EDS.
 pub const REGENERATE_COMMAND: &str =
-    "cargo run -p tether-firmware-sim --bin tether-eds > docs/eds/tether-drive.eds";
+    "cargo run -p tether-cli -- gen eds -o docs/eds/tether-drive.eds";
 
 /// The drive's EDS description.
 pub const DRIVE_EDS_INFO: EdsInfo<'static> = EdsInfo {
@@ -82,7 +82,7 @@ pub const DRIVE_EDS_INFO: EdsInfo<'static> = EdsInfo {
     file_version: 2,
     file_revision: 0,
     description: "Tether CiA 402 servo drive (tether-firmware-sim)",
-    created_by: "tether-eds",
+    created_by: "tether gen eds",
     date: "12-13-2026",
     time: "12:00PM",
     vendor_name: "Tether project (vendor id 0x54455448 is not CiA-assigned)",
@@ -93,7 +93,7 @@ pub const DRIVE_EDS_INFO: EdsInfo<'static> = EdsInfo {
     granularity: 1,
     comments: &[
         "Generated from tether_firmware_sim::drive::objects::DRIVE_OBJECTS. Do not edit.",
-        "Regenerate: cargo run -p tether-firmware-sim --bin tether-eds > docs/eds/tether-drive.eds",
+        "Regenerate: cargo run -p tether-cli -- gen eds -o docs/eds/tether-drive.eds",
         "DefaultValue is what a drive of tether-sim --rig leader (rigs/leader-sim.toml) holds at",
         "power-on and after NMT reset node: the table with the parameters it is flashed with",
         "(drive::objects::power_on_values). Drives flashed with other parameters (the follower's)",

@@ -25,7 +25,7 @@ fence says what to do with it:
     <!-- doc-test: skip: REASON --> not checked; the reason is required.
 
 An unmarked block or an unknown mode fails. In every mode but skip, a doc that runs a bare
-`tether`, `tether-sim`, `tether-dbc` must put target/release on PATH
+`tether`, `tether-sim` must put target/release on PATH
 (`export PATH="$PWD/target/release:$PATH"`) in a shell block before the first use, and one
 that runs a bare `tether-monitor`, `pytest` or `python -m cantools|can...|canopen` must
 activate the venv (`. .venv/bin/activate`) first: the test's own PATH has both, but only
@@ -70,7 +70,7 @@ REQUIRE_BINS = os.environ.get("TETHER_DOCS_REQUIRE_BINS") == "1"
 BUILD_HINT = ("build them: cargo build --release -p tether-cli -p tether-firmware-sim "
               "(or point TETHER_BIN_DIR at a folder that has them)")
 HOOKED = ("tether", "tether-sim")           # binaries with the TETHER_CHECK_ARGS hook
-OUR_BINS = ("tether", "tether-sim", "tether-dbc", "tether-eds")
+OUR_BINS = ("tether", "tether-sim")
 VENV_MODULES = ("cantools", "can", "canopen", "pytest", "tether_monitor", "matplotlib")
 # System tools: `bash -n` and the path check only (they need root, hardware or a network).
 SYSTEM = {"ip", "modprobe", "udevadm", "systemctl", "networkctl", "ethtool", "candump",
@@ -780,7 +780,7 @@ def check_invocations(block, a, errors):
         missing(f"{', '.join(absent)} not in {BIN_DIR}: {BUILD_HINT}")
     for line, binary, args, shown in a.invocations:
         if binary not in HOOKED:
-            continue                       # tether-dbc, tether-eds: no hook
+            continue                       # a binary without the hook
         why = hook_status(binary)
         if why:
             errors.append(f"{block.doc}:{line}: {shown}: not checked: {why}")

@@ -1,19 +1,22 @@
-//! `tether-dbc`: write one DBC per rig bus of a run configuration, for python-can /
-//! cantools monitoring, generated from the PDO layout and unit scaling the host uses.
+//! `tether gen dbc|eds`: the bus descriptions, generated from the code that drives the bus.
+//!
+//! - `dbc`: one DBC per rig bus of a run configuration, for python-can / cantools
+//!   monitoring, from the PDO layout and unit scaling the host uses. The rig bus
+//!   configurations are built as `tether demo` / `tether run` build them: the plant's
+//!   transmission and rest state give the position scaling ([`rig_bus_from_plant`], the
+//!   same function), the simulator file the node ids and encoder resolution, and the drive
+//!   firmware's own object dictionary the rated current and torque (0x6075/0x6076) that
+//!   bring-up reads.
+//! - `eds`: the drive's EDS (CiA 306), from the firmware's object dictionary and power-on
+//!   values (`tether_firmware_sim::eds`).
 //!
 //! ```sh
-//! cargo run -p tether-cli --bin tether-dbc -- --out-dir docs/dbc     # leader.dbc, follower.dbc
-//! cargo run -p tether-cli --bin tether-dbc -- --config config/vcan.toml --out-dir /tmp/dbc
+//! cargo run -p tether-cli -- gen dbc --out-dir docs/dbc     # leader.dbc, follower.dbc
+//! cargo run -p tether-cli -- gen dbc --config config/vcan.toml --out-dir /tmp/dbc
+//! cargo run -p tether-cli -- gen eds -o docs/eds/tether-drive.eds
 //! ```
-//!
-//! The rig bus configurations are built as `tether demo` / `tether run` build them: the
-//! plant's transmission and rest state give the position scaling (`rig_bus_from_plant`, the
-//! same function), the simulator file the node ids and encoder resolution, and the drive
-//! firmware's own object dictionary the rated current and torque (0x6075/0x6076) that
-//! bring-up reads. It lives in the CLI because the drivers crate cannot read rig files.
 
-use std::path::{Path, PathBuf};
-use std::process::ExitCode;
+use std::path::Path;
 
 use anyhow::{anyhow, Context as _};
 use tether_drivers::cia402::dbc::{Dbc, DbcSpec, Rating};
@@ -24,14 +27,10 @@ use tether_firmware_sim::sim::rig::SimRig;
 use tether_hal::axis::AxisKind;
 use tether_models::plant::Plant;
 
-use tether_cli::config::{rig_bus_from_plant, RigSection, RunConfig};
+use crate::config::{rig_bus_from_plant, RigSection, RunConfig};
 
 /// The command that regenerates the committed files.
-const REGENERATE: &str = "cargo run -p tether-cli --bin tether-dbc -- --out-dir docs/dbc";
-
-const USAGE: &str = "usage: tether-dbc [--config FILE] [--out-dir DIR]
-  --config FILE   run configuration (default config/demo.toml)
-  --out-dir DIR   write DIR/leader.dbc and DIR/follower.dbc (default: print both)";
+const REGENERATE: &str = "cargo run -p tether-cli -- gen dbc --out-dir docs/dbc";
 
 /// Every fault the drive firmware reports, for the EMCY manufacturer value table.
 fn faults() -> [Fault; 5] {
@@ -156,32 +155,19 @@ fn generate(path: &Path, label: &str) -> anyhow::Result<Vec<(String, String)>> {
     Ok(out)
 }
 
-fn run(args: &[String]) -> anyhow::Result<()> {
-    let mut config = PathBuf::from("config/demo.toml");
-    let mut out_dir: Option<PathBuf> = None;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut value = || {
-            it.next()
-                .cloned()
-                .ok_or_else(|| anyhow!("{a} needs a value\n{USAGE}"))
-        };
-        match a.as_str() {
-            "--config" => config = PathBuf::from(value()?),
-            "--out-dir" | "-o" => out_dir = Some(PathBuf::from(value()?)),
-            other => return Err(anyhow!("unknown argument {other:?}\n{USAGE}")),
-        }
-    }
+/// `tether gen dbc`: the DBC of each rig bus of the run configuration at `config`, into
+/// `out_dir/<rig>.dbc`, or to standard output.
+pub fn write_dbc(config: &Path, out_dir: Option<&Path>) -> anyhow::Result<()> {
     let label = config.display().to_string();
-    for (rig, text) in generate(&config, &label)? {
-        match &out_dir {
+    for (rig, text) in generate(config, &label)? {
+        match out_dir {
             Some(dir) => {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("cannot create {}", dir.display()))?;
                 let file = dir.join(format!("{rig}.dbc"));
                 std::fs::write(&file, &text)
                     .with_context(|| format!("cannot write {}", file.display()))?;
-                eprintln!("tether-dbc: wrote {}", file.display());
+                eprintln!("tether: wrote {}", file.display());
             }
             None => print!("{text}"),
         }
@@ -189,24 +175,32 @@ fn run(args: &[String]) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.iter().any(|a| a == "-h" || a == "--help") {
-        println!("{USAGE}");
-        return ExitCode::SUCCESS;
-    }
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("tether-dbc: {e:#}");
-            ExitCode::from(2)
+/// `tether gen eds`: the drive's EDS (CiA 306), generated from its object dictionary, into
+/// `out`, or to standard output.
+pub fn write_eds(out: Option<&Path>) -> anyhow::Result<()> {
+    let text = tether_firmware_sim::eds::drive_eds()
+        .map_err(|e| anyhow!("cannot generate the EDS: {e}"))?;
+    match out {
+        Some(path) => {
+            std::fs::write(path, &text)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            eprintln!("tether: wrote {}", path.display());
+        }
+        None => {
+            use std::io::Write as _;
+            std::io::stdout()
+                .lock()
+                .write_all(text.as_bytes())
+                .context("cannot write standard output")?;
         }
     }
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
 
     fn root() -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -253,7 +247,7 @@ mod tests {
 
     #[test]
     fn a_wrong_rig_file_is_an_error_naming_the_key() {
-        let dir = std::env::temp_dir().join(format!("tether-dbc-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("tether-gen-dbc-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let text = std::fs::read_to_string(root().join("config/demo.toml"))
             .unwrap()
