@@ -345,7 +345,9 @@ where
     /// One bus cycle on both rigs; the overruns it showed, if any.
     async fn cycle(&mut self, period_s: f64) -> Result<[Option<Overrun>; 2], RunError> {
         let c = self.cycles;
-        let (l, f) = tokio::join!(self.leader.cycle(), self.follower.cycle());
+        // Leader first, every cycle: a rotating order (join!'s default) put each rig's SYNC
+        // first and second in turn, ±35 µs of jitter in real time for nothing.
+        let (l, f) = tokio::join!(biased; self.leader.cycle(), self.follower.cycle());
         let l = l.map_err(|e| RunError::Cycle {
             rig: "leader",
             cycle: c,

@@ -488,7 +488,7 @@ def test_realtime_hil_meets_its_deadlines_and_counts_every_lost_frame(tmp_path):
         missed["recorders"] += rec_tx + rec_rx
     log(f"lost: host {missed['host']} (its buses counted {host_lost}), recorders "
         f"{missed['recorders']}; kernel drop counts {drops}")
-    assert missed["host"] == host_lost, (missed, host_lost, drops)
+    assert missed["host"] == host_lost == drops.get("host", 0), (missed, host_lost, drops)
     recorder_drops = sum(v for k, v in drops.items() if k.startswith("logger"))
     assert missed["recorders"] == recorder_drops, (missed, drops)
     # cantools decodes the recording to the telemetry: every frame is one the DBC knows,

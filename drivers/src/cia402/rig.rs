@@ -252,7 +252,14 @@ impl<B: CanBus> Cia402Rig<B> {
         let period = self.period();
         let deadline = match self.core.config().pacing {
             Pacing::LockStep { .. } => None,
-            Pacing::RealTime => Some(self.wait_deadline(period).await),
+            Pacing::RealTime => {
+                // What came in since the last cycle, before the wait: after the deadline
+                // only what arrived during the wait is left to read, so the SYNC's delay
+                // past its deadline does not grow with the frames of the period.
+                let before = self.protocol_now();
+                self.drain(before, false).map_err(|e| self.bus_error(e))?;
+                Some(self.wait_deadline(period).await)
+            }
         };
         // Real time: the wait for the deadline is no part of the host's turnaround.
         let waited = deadline.map(|_| TokioInstant::now() - entered);
