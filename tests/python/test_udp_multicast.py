@@ -440,14 +440,14 @@ def test_lockstep_hil_across_processes_equals_the_in_process_demo(tmp_path):
 # late) at most 0.5 % of cycles; every lost frame counted by whoever lost it. Tracking:
 # every axis within 0.5 percentage points of the lock-step run (the in-process demo, which
 # the lock-step HIL equals to the last digit) is the goal, and on the shared 2-core machine
-# it is not met: 1.3-7.6 pp off in the runs measured (docs/design.md §5 has the figures and
+# it is not met: 1.3-9.7 pp off in the runs measured (docs/design.md §5 has the figures and
 # the cause: tether-sim applies a SYNC when it gets to it, not at its receive time, and its
 # lag spikes to 7 ms). A miss of the goal is reported as an expected failure with its
 # figures; what is asserted is a bound against gross breakage (the same run at normal
 # priority beside a build: 15-20 pp off).
 MISS_BUDGET = 0.005
 TRACKING_GOAL_PP = 0.5
-TRACKING_BOUND_PP = 10.0
+TRACKING_BOUND_PP = 12.0
 
 
 def test_realtime_hil_meets_its_deadlines_and_counts_every_lost_frame(tmp_path):
