@@ -1,8 +1,8 @@
 //! `tether bus-load`: the bits one cycle puts on each bus and the load that makes.
 
 use serde::Serialize;
+use tether_drivers::cia402::budget::{BusLoad, CycleLayout};
 use tether_drivers::cia402::{FrameBudget, RigBusConfig, RigCore};
-use tether_host::busload::{BusLoad, CycleLayout};
 
 /// One bus' budget.
 #[derive(Clone, Debug, Serialize)]

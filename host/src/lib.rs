@@ -4,7 +4,6 @@
 //! never knows whether a drive is real or simulated), and what a run reports.
 #![cfg_attr(not(test), deny(clippy::unwrap_used))]
 
-pub mod busload;
 pub mod fixed_decimal;
 pub mod report;
 pub mod run;

@@ -38,6 +38,7 @@
 
 pub mod axis;
 pub mod bringup;
+pub mod budget;
 pub mod config;
 pub mod core;
 pub mod dbc;
