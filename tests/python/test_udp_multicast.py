@@ -39,6 +39,7 @@ import can
 import canopen
 import pytest
 
+import dbc_check
 import netns
 from procs import stop
 
@@ -450,8 +451,24 @@ TRACKING_GOAL_PP = 0.5
 TRACKING_BOUND_PP = 12.0
 
 
+def realtime_answers(db, rig, log_path):
+    """{SYNC index: {axis: (position, velocity)}}: each axis' first TPDO1 after each SYNC
+    of a recording, decoded through the DBC."""
+    _, axis, unit = dbc_check.RIGS[rig]
+    out, k = {}, -1
+    for m in can.LogReader(log_path):
+        if m.arbitration_id == dbc_check.SYNC:
+            k += 1
+            out[k] = {}
+        elif 0x181 <= m.arbitration_id <= 0x186 and k >= 0:
+            i = m.arbitration_id - 0x180
+            if i not in out[k]:
+                v = db.decode_message(m.arbitration_id, m.data, decode_choices=False)
+                out[k][i] = (v[f"{axis}{i}_position_{unit}"], v[f"{axis}{i}_velocity_{unit}_s"])
+    return out
+
+
 def test_realtime_hil_meets_its_deadlines_and_counts_every_lost_frame(tmp_path):
-    import dbc_check
     import hil_realtime
 
     netns.require()
@@ -501,13 +518,35 @@ def test_realtime_hil_meets_its_deadlines_and_counts_every_lost_frame(tmp_path):
             assert db.get_message_by_frame_id(m.arbitration_id).length == len(m.data), m
         if recorder_drops:
             continue  # a lost SYNC would shift every row after it; the losses are counted
-        frames, targets, _ = dbc_check.replay(db, rt["recordings"][rig])
+        frames, targets, snapshots = dbc_check.replay(db, rt["recordings"][rig])
         s0 = dbc_check.first_row_sync(db, rig, targets, rows)
         match = dbc_check.matcher(db, rig, targets, rows)
         bad = [j for j in range(len(rows)) if not match(s0 + j, j)]
         assert not bad, f"{rig}: rows {bad[:10]} are not the targets the recording holds"
+        # Each row's feedback is the decoded answer to the SYNC before it or, for an axis
+        # whose answer did not come in its cycle (counted: missing_feedback), an earlier
+        # answer the host held (a sample is stale after 10 cycles).
+        answers = realtime_answers(db, rig, rt["recordings"][rig])
+        col, axis, unit = dbc_check.RIGS[rig]
+        held = 0
+        for j, row in enumerate(rows):
+            k = s0 + j
+            for i in range(1, 7):
+                tel = (float(row[f"{col}{i}_{unit}"]), float(row[f"{col}{i}_{unit}_s"]))
+                same = lambda m: m in answers and i in answers[m] and all(
+                    abs(a - b) <= dbc_check.PRINTED["position"] * 1.000001
+                    for a, b in zip(answers[m][i], tel))
+                if same(k - 1):
+                    continue
+                assert any(same(k - m) for m in range(2, 12)), (
+                    f"{rig} row {j} axis {i}: telemetry {tel} is no answer of the 11 SYNCs "
+                    f"before it: {[answers.get(k - m, {}).get(i) for m in range(1, 12)]}")
+                held += 1
+        assert held <= timing[rig]["missing_feedback"], (rig, held, timing[rig])
         log(f"{rig}: {frames} recorded frames decode through docs/dbc/{rig}.dbc; the "
-            f"targets before {len(rows)} SYNCs equal the telemetry's commands")
+            f"targets before {len(rows)} SYNCs equal the telemetry's commands, its feedback "
+            f"the decoded answers but for {held} axis-cycles held (the host counted "
+            f"{timing[rig]['missing_feedback']} axis-cycles missing)")
     # Tracking against lock-step.
     want = hil_realtime.tracking(ref / "metrics.json")
     got = hil_realtime.tracking(out / "metrics.json")
