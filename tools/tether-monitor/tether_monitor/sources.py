@@ -2,6 +2,7 @@
 timestamps) or a live python-can bus, and what the bus lost on the way ([`Losses`])."""
 
 import os
+import signal
 import socket
 import time
 from pathlib import Path
@@ -100,8 +101,15 @@ def from_bus(interface, channel, duration_s=None, bitrate=None, announce=None, p
         if announce:
             announce()
         seen = 0
+        # Ctrl-C as a flag, looked at between receives: a KeyboardInterrupt inside recv
+        # could come after the datagram left the socket and lose it uncounted.
+        interrupted = []
         try:
-            while end is None or time.monotonic() < end:
+            previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
+        except ValueError:  # not the main thread: Ctrl-C stays an exception
+            previous = None
+        try:
+            while (end is None or time.monotonic() < end) and not interrupted:
                 try:
                     msg = bus.recv(timeout=0.1)
                 except KeyboardInterrupt:
@@ -118,5 +126,7 @@ def from_bus(interface, channel, duration_s=None, bitrate=None, announce=None, p
             while (msg := bus.recv(timeout=0)) is not None:
                 yield msg
         finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
             if losses is not None:
                 losses.update()
