@@ -1,19 +1,21 @@
 //! The simulated leader rig (six drive firmwares on the Stewart platform) as a host test
-//! sees it, and a small lock-step pump that puts it on an in-process bus.
-//!
-//! The pump is a stand-in for `tether_firmware_sim::sim::runner`, which was not committed
-//! when these tests were written: on every frame it feeds the rig; on SYNC it simulates one
-//! cycle period; then it sends everything the drives queued, in one burst (no await in
-//! between), so a host on the same current-thread runtime sees each step whole.
+//! sees it, behind the in-process lock-step stepper of `tether demo`
+//! ([`SteppedBus`]: one thread, the host steps it, a wait on a settled bus ends at once).
 
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::future::Future;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use tether_canopen::CanMsg;
 use tether_drivers::cia402::{AxisConfig, Pacing, RigBusConfig, SoftLimits};
-use tether_drivers::{CanAnyFrame, CanBus, VirtualEndpoint};
+use tether_drivers::{
+    BusError, BusStats, CanAnyFrame, CanBus, Received, SharedClock, VirtualEndpoint,
+};
 use tether_firmware_sim::drive::DriveParams;
+use tether_firmware_sim::sim::lockstep::{Events, LockStepOptions};
 use tether_firmware_sim::sim::rig::{AxisFaults, RigSettings, SimRig};
+use tether_firmware_sim::sim::runner::{self, RunOptions, RunnerStats, SimError};
+use tether_firmware_sim::sim::stepped::{FrameTap, SteppedBus};
 use tether_hal::axis::{AxisKind, Mode};
 use tether_models::plant::Plant;
 use tether_models::stewart::{LeaderPlant, LeaderRig};
@@ -83,60 +85,138 @@ pub fn leader_config(plant: &LeaderPlant) -> RigBusConfig {
     c
 }
 
-/// A rig being pumped in lock-step on its own task.
-pub struct LockStepSim<P: Plant> {
-    rig: Arc<Mutex<SimRig<P>>>,
-    task: tokio::task::JoinHandle<()>,
-}
-
-impl<P: Plant> LockStepSim<P> {
-    /// The rig, to look at the plant or inject faults (between cycles).
-    pub fn rig(&self) -> MutexGuard<'_, SimRig<P>> {
-        self.rig.lock().unwrap_or_else(|p| p.into_inner())
+/// The lock-step options of `tether demo`'s simulators: the physics' frames go out just
+/// before the next answer, no frame loss.
+pub fn lock_step_options() -> LockStepOptions {
+    LockStepOptions {
+        events: Events::AtNextSync,
+        fallback_period: None,
+        drop_rate: 0.0,
+        drop_seed: 1,
     }
 }
 
-impl<P: Plant> Drop for LockStepSim<P> {
-    fn drop(&mut self) {
-        self.task.abort();
+/// `rig` behind an in-memory lock-step bus called `leader` that the host steps (as in
+/// `tether demo`); give the host [`stepped_clock`] as its clock.
+pub fn stepped(rig: SimRig<LeaderPlant>) -> Arc<SteppedBus<LeaderPlant>> {
+    stepped_with("leader", rig, None)
+}
+
+/// [`stepped`] on a bus called `name`, with `tap` seeing every frame on the bus.
+pub fn stepped_with<P: Plant>(
+    name: &str,
+    rig: SimRig<P>,
+    tap: Option<FrameTap>,
+) -> Arc<SteppedBus<P>> {
+    Arc::new(SteppedBus::new(name, rig, lock_step_options(), tap))
+}
+
+/// The host's clock for a stepped bus: its simulated time.
+pub fn stepped_clock<P: Plant>(bus: &SteppedBus<P>) -> SharedClock {
+    Arc::new(bus.clock())
+}
+
+/// The rig behind a stepped bus, between two steps (panics once the simulator panicked).
+pub fn with_rig<P: Plant, R>(bus: &SteppedBus<P>, f: impl FnOnce(&mut SimRig<P>) -> R) -> R {
+    bus.with_rig(f).expect("the simulator is alive")
+}
+
+/// A host's end that never says it is [`CanBus::settled`]: its waits run to their
+/// time-outs on tokio's clock, as over a real bus. Bring-up's SDO retry needs that: it
+/// counts a time-out only once its deadline passed on tokio's clock, which a wait cut
+/// short by a settled bus never moves.
+pub struct Unsettled<B>(pub B);
+
+impl<B: CanBus> CanBus for Unsettled<B> {
+    fn send(&self, frame: &CanAnyFrame) -> impl Future<Output = Result<(), BusError>> + Send {
+        self.0.send(frame)
+    }
+    fn send_all(
+        &self,
+        frames: &[CanAnyFrame],
+    ) -> impl Future<Output = (usize, Result<(), BusError>)> + Send {
+        self.0.send_all(frames)
+    }
+    fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
+        self.0.try_send(frame)
+    }
+    fn recv(&self) -> impl Future<Output = Result<Received, BusError>> + Send {
+        self.0.recv()
+    }
+    fn try_recv(&self) -> Result<Option<Received>, BusError> {
+        self.0.try_recv()
+    }
+    fn stats(&self) -> BusStats {
+        self.0.stats()
+    }
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn supports_fd(&self) -> bool {
+        self.0.supports_fd()
     }
 }
 
-/// Boot `rig` and pump it from `endpoint`: each SYNC simulates `period`.
-pub fn spawn_lockstep<P>(
-    mut rig: SimRig<P>,
-    endpoint: VirtualEndpoint,
-    period: Duration,
-) -> LockStepSim<P>
+/// A bus monitor: every frame the [`FrameTap`] saw, in bus order.
+pub type Seen = Arc<Mutex<Vec<Received>>>;
+
+/// A tap that keeps every frame, and where it keeps them.
+pub fn recorder() -> (FrameTap, Seen) {
+    let seen: Seen = Arc::default();
+    let keep = Arc::clone(&seen);
+    let tap: FrameTap = Box::new(move |rx: &Received| {
+        keep.lock().unwrap_or_else(|p| p.into_inner()).push(*rx);
+    });
+    (tap, seen)
+}
+
+/// The standard frames a monitor saw: (time, COB-ID, data).
+pub fn frames_seen(seen: &Seen) -> Vec<(tether_hal::Instant, u16, Vec<u8>)> {
+    use tether_hal::can::{Frame as _, Id};
+    seen.lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .iter()
+        .filter_map(|rx| match rx.frame.id() {
+            Id::Standard(id) => Some((rx.timestamp, id.as_raw(), rx.frame.data().to_vec())),
+            Id::Extended(_) => None,
+        })
+        .collect()
+}
+
+/// tether-sim's runner ([`runner::run_with_stats`]) serving a rig on a task of its own,
+/// for runs in real time (on tokio's clock, paused in tests: time goes on without SYNC,
+/// as for real drives).
+pub struct RunnerSim<P: Plant + Send + 'static> {
+    stop: tokio::sync::watch::Sender<bool>,
+    task: tokio::task::JoinHandle<(SimRig<P>, RunnerStats, Result<(), SimError>)>,
+}
+
+impl<P: Plant + Send + 'static> RunnerSim<P> {
+    /// Stop the runner; the rig and its traffic (panics if the runner failed).
+    pub async fn stop(self) -> (SimRig<P>, RunnerStats) {
+        let _ = self.stop.send(true);
+        let (rig, stats, r) = self.task.await.expect("runner task");
+        r.expect("the runner ran cleanly");
+        (rig, stats)
+    }
+}
+
+/// Serve `rig` (not yet booted: the runner boots it) from `bus` with `opts`.
+pub fn spawn_runner<P, B>(rig: SimRig<P>, bus: B, mut opts: RunOptions) -> RunnerSim<P>
 where
     P: Plant + Send + 'static,
+    B: CanBus + 'static,
 {
-    rig.boot();
-    let rig = Arc::new(Mutex::new(rig));
-    let shared = Arc::clone(&rig);
+    let (stop, mut rx) = tokio::sync::watch::channel(false);
     let task = tokio::spawn(async move {
-        loop {
-            let rx = match endpoint.recv().await {
-                Ok(rx) => rx,
-                Err(e) if e.is_transient() => continue,
-                Err(_) => return,
-            };
-            let Some(m) = CanMsg::from_frame(&rx.frame) else {
-                continue;
-            };
-            let mut r = shared.lock().unwrap_or_else(|p| p.into_inner());
-            r.handle_frame(&m);
-            if m.id() == tether_canopen::cob::SYNC {
-                let t = r.time() + period;
-                r.advance_to(t);
-            }
-            while let Some(f) = r.poll_transmit::<CanAnyFrame>() {
-                // An in-process send fails only for FD or error frames, which drives never make.
-                let _ = endpoint.send_now(&f);
-            }
-        }
+        let mut rig = rig;
+        let (stats, r) = runner::run_with_stats(&mut rig, &bus, &mut opts, async move {
+            let _ = rx.wait_for(|s| *s).await;
+        })
+        .await;
+        (rig, stats, r)
     });
-    LockStepSim { rig, task }
+    RunnerSim { stop, task }
 }
 
 /// A rig pumped in lock-step on its own OS thread, the way a simulator process (or

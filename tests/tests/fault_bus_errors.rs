@@ -56,9 +56,9 @@ async fn error_frames_are_counted_and_the_run_goes_on() {
     let exp = run_phase(leader, follower, &mut teleop, plan, &mut watch)
         .await
         .expect("error frames do not stop the run");
-    for (name, r) in [("leader", &*leader), ("follower", &*follower)] {
-        assert_eq!(r.stats().bus_errors, 5, "{name}: every error frame counted");
-        assert_eq!(r.stats().missing_feedback, 0, "{name}");
+    for (name, stats) in [("leader", leader.stats()), ("follower", follower.stats())] {
+        assert_eq!(stats.bus_errors, 5, "{name}: every error frame counted");
+        assert_eq!(stats.missing_feedback, 0, "{name}");
     }
     assert_eq!(exp.missing_feedback_cycles, (0, 0));
 }

@@ -37,8 +37,8 @@ async fn silence_during_the_run(rig: &'static str, axis: usize) {
     } = &mut b;
     let mut teleop = Teleop::record(model.clone(), PERIOD_S);
     let mut watch = Watch::new().at(K, || match rig {
-        "leader" => lsim.rig().set_faults(axis, SILENT),
-        _ => fsim.rig().set_faults(axis, SILENT),
+        "leader" => lsim.with_rig(|r| r.set_faults(axis, SILENT)),
+        _ => fsim.with_rig(|r| r.set_faults(axis, SILENT)),
     });
     let e = run_phase(leader, follower, &mut teleop, plan, &mut watch)
         .await
@@ -57,16 +57,22 @@ async fn silence_during_the_run(rig: &'static str, axis: usize) {
         text.starts_with(rig) && text.contains(&format!("node {node}")),
         "the error names the rig's bus and the node: {text}"
     );
-    let (lost_rig, other) = match rig {
-        "leader" => (&*leader, &*follower),
-        _ => (&*follower, &*leader),
+    // (the lost axis: why and its state; whether every axis of the other rig is enabled)
+    let (lost, state, others_enabled) = match rig {
+        "leader" => (
+            leader.axis_list()[axis].lost(),
+            leader.axis_list()[axis].status().state,
+            follower.axis_list().iter().all(|a| a.is_enabled()),
+        ),
+        _ => (
+            follower.axis_list()[axis].lost(),
+            follower.axis_list()[axis].status().state,
+            leader.axis_list().iter().all(|a| a.is_enabled()),
+        ),
     };
-    assert_eq!(lost_rig.axis_list()[axis].lost(), Some(Lost::NoFeedback));
-    assert_eq!(
-        lost_rig.axis_list()[axis].status().state,
-        DriveState::Fault(FaultCause::DriveLost)
-    );
-    assert!(other.axis_list().iter().all(|a| a.is_enabled()));
+    assert_eq!(lost, Some(Lost::NoFeedback));
+    assert_eq!(state, DriveState::Fault(FaultCause::DriveLost));
+    assert!(others_enabled);
 
     // Reaction: every other axis of both rigs quick-stopped to rest, then disabled.
     let stop = stop_safely(leader, follower, PERIOD_S).await;
@@ -83,13 +89,18 @@ async fn silence_during_the_run(rig: &'static str, axis: usize) {
     for _ in 0..5 {
         let _ = tokio::join!(leader.cycle(), follower.cycle());
     }
-    let (l, f) = (lsim.rig(), fsim.rig());
-    assert_eq!(l.brakes(), 0x3F, "every leader brake holds");
-    assert_eq!(f.brakes(), 0x3F, "every follower brake holds");
-    for i in 0..6 {
-        assert!(l.plant().motor_speed_rad_s(i).abs() < 1e-9);
-        assert!(f.plant().motor_speed_rad_s(i).abs() < 1e-9);
-    }
+    lsim.with_rig(|l| {
+        assert_eq!(l.brakes(), 0x3F, "every leader brake holds");
+        for i in 0..6 {
+            assert!(l.plant().motor_speed_rad_s(i).abs() < 1e-9);
+        }
+    });
+    fsim.with_rig(|f| {
+        assert_eq!(f.brakes(), 0x3F, "every follower brake holds");
+        for i in 0..6 {
+            assert!(f.plant().motor_speed_rad_s(i).abs() < 1e-9);
+        }
+    });
 }
 
 #[tokio::test(start_paused = true)]
@@ -117,7 +128,7 @@ async fn the_heartbeat_consumer_marks_a_silent_drive_lost_within_three_periods()
         .iter()
         .map(|a| a.position().unwrap())
         .collect();
-    b.lsim.rig().set_faults(2, SILENT);
+    b.lsim.with_rig(|r| r.set_faults(2, SILENT));
     let mut lost_after = None;
     for k in 1..=200u64 {
         for (a, &x) in b.leader.axes().iter_mut().zip(&hold) {

@@ -11,6 +11,7 @@ use fault_bench::{hold_both, none_enabled, Bench, Options, Watch, PERIOD_S};
 use tether_drivers::cia402::fault_cause;
 use tether_firmware_sim::sim::rig::AxisFaults;
 use tether_hal::axis::{DriveState, FaultCause, MotorDrive};
+use tether_hal::cycle::ControlCycle;
 use tether_host::run::{enable_all, run_phase, stop_safely, RunError};
 use tether_host::teleop::Teleop;
 
@@ -37,8 +38,8 @@ async fn trip(
         ..
     } = &mut b;
     let inject = |f: AxisFaults| match rig {
-        "leader" => lsim.rig().set_faults(axis, f),
-        _ => fsim.rig().set_faults(axis, f),
+        "leader" => lsim.with_rig(|r| r.set_faults(axis, f)),
+        _ => fsim.with_rig(|r| r.set_faults(axis, f)),
     };
     let mut watch = Watch::new().at(K, || inject(faults));
     let mut teleop = Teleop::record(model.clone(), PERIOD_S);
@@ -65,13 +66,38 @@ async fn trip(
     assert!(stop.at_rest_after.is_some(), "{stop:?}");
     assert!(none_enabled(leader) && none_enabled(follower));
 
-    // Reset while the cause persists: the drive stays in fault (a state-walk timeout).
+    // Reset while the cause persists: the drive trips again. In lock-step order (the
+    // reset's Switch on disabled goes out with the SYNC's answer, the re-trip's EMCY from
+    // the physics after it) the walk can see the one and end before the other: then the
+    // next cycles must show the fault again.
     let r = match rig {
         "leader" => leader.fault_reset(axis).await,
         _ => follower.fault_reset(axis).await,
     };
     if cause == FaultCause::OverCurrent {
-        assert!(r.is_err(), "an over-current that persists trips again");
+        let mut state = match rig {
+            "leader" => leader.axis_list()[axis].status().state,
+            _ => follower.axis_list()[axis].status().state,
+        };
+        for _ in 0..2 {
+            if r.is_err() || state == DriveState::Fault(cause) {
+                break;
+            }
+            state = match rig {
+                "leader" => {
+                    leader.cycle().await.expect("a cycle");
+                    leader.axis_list()[axis].status().state
+                }
+                _ => {
+                    follower.cycle().await.expect("a cycle");
+                    follower.axis_list()[axis].status().state
+                }
+            };
+        }
+        assert!(
+            r.is_err() || state == DriveState::Fault(cause),
+            "an over-current that persists trips again: reset {r:?}, then {state:?}"
+        );
     }
     // Cause gone: the reset clears it, the drive ends disabled, both rigs run again.
     inject(AxisFaults::default());

@@ -10,7 +10,8 @@ mod fault_bench;
 use std::sync::atomic::Ordering;
 
 use fault_bench::{Bench, Options, SimKind, Watch, PERIOD_S};
-use tether_drivers::cia402::Pacing;
+use tether_drivers::cia402::{Cia402Rig, Pacing};
+use tether_drivers::CanBus;
 use tether_host::run::{enable_all, run_phase, stop_safely};
 use tether_host::teleop::Teleop;
 
@@ -55,24 +56,28 @@ async fn run_with_loss(rate: f64) {
         exp.missing_feedback_cycles,
         exp.overruns
     );
-    for (name, r) in [("leader", &b.leader), ("follower", &b.follower)] {
-        for a in r.axis_list() {
-            assert!(a.lost().is_none(), "{name} node {} lost", a.node().raw());
-        }
-        // Each axis misses a cycle when the SYNC to its drive or its TPDO is lost: about
-        // 2 × rate of the cycles, never silently.
-        let per_axis = &r.stats().missing_per_axis;
-        let expected = 2.0 * rate * cycles as f64;
-        for (i, &m) in per_axis.iter().enumerate() {
-            assert!(
-                m > 0 && (m as f64) < 2.5 * expected + 10.0,
-                "{name} axis {i}: {m} missing, about {expected:.0} expected"
-            );
-        }
-    }
+    every_loss_counted("leader", &b.leader, rate, cycles);
+    every_loss_counted("follower", &b.follower, rate, cycles);
     assert!(dropped.0 > 0 && dropped.1 > 0);
     assert!(exp.missing_feedback_cycles.0 > 0 && exp.missing_feedback_cycles.1 > 0);
     assert_eq!(exp.workspace_violations, 0);
+}
+
+/// No axis of `r` lost, and each missed its feedback about as often as `rate` says.
+fn every_loss_counted<B: CanBus>(name: &str, r: &Cia402Rig<B>, rate: f64, cycles: u64) {
+    for a in r.axis_list() {
+        assert!(a.lost().is_none(), "{name} node {} lost", a.node().raw());
+    }
+    // Each axis misses a cycle when the SYNC to its drive or its TPDO is lost: about
+    // 2 × rate of the cycles, never silently.
+    let per_axis = &r.stats().missing_per_axis;
+    let expected = 2.0 * rate * cycles as f64;
+    for (i, &m) in per_axis.iter().enumerate() {
+        assert!(
+            m > 0 && (m as f64) < 2.5 * expected + 10.0,
+            "{name} axis {i}: {m} missing, about {expected:.0} expected"
+        );
+    }
 }
 
 #[tokio::test(start_paused = true)]

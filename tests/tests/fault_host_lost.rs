@@ -57,10 +57,10 @@ async fn every_drive_quick_stops_itself_when_the_host_goes_quiet() {
     .await;
     let timeout_ms = b.leader.config().heartbeat.host_timeout_ms;
     let host_id = b.leader.config().heartbeat.host_node_id;
-    let nodes = |r: &tether_drivers::cia402::Cia402Rig<_>| -> [u8; 6] {
-        core::array::from_fn(|i| r.config().axes[i].node_id)
+    let nodes = |c: &tether_drivers::cia402::RigBusConfig| -> [u8; 6] {
+        core::array::from_fn(|i| c.axes[i].node_id)
     };
-    let (lnodes, fnodes) = (nodes(&b.leader), nodes(&b.follower));
+    let (lnodes, fnodes) = (nodes(b.leader.config()), nodes(b.follower.config()));
     // Half a second of the record phase: both rigs moving when the host dies.
     b.plan.phase_duration_s = 0.5;
     let mut teleop = Teleop::record(b.model.clone(), PERIOD_S);

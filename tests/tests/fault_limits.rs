@@ -131,7 +131,7 @@ async fn current_and_speed_limits_hold_under_an_impossible_demand() {
             break;
         }
     }
-    let stats = b.lsim.rig().stats();
+    let stats = b.lsim.with_rig(|r| r.stats());
     eprintln!(
         "faulted {faulted:?}; peak current {:.3} A, peak motor speed {:.0} rad/s, peak voltage \
          {:.1} V, {} voltage-clipped steps",

@@ -2,13 +2,14 @@
 //! or more after the previous one (the loop took longer than a period: here a 5 ms stall)
 //! is counted (`Experiment::overruns`, the rig's `skipped_cycles`) and handled by the
 //! policy: `skip` goes on at the next period still ahead, `stop` ends the run with
-//! `RunError::Overrun` and a safe stop. In lock-step time waits for the loop: no overrun.
+//! `RunError::Overrun` and a safe stop (tether-sim's runner in real time). In lock-step
+//! (the stepper) time waits for the loop: no overrun.
 
 mod fault_bench;
 
 use std::time::Duration;
 
-use fault_bench::{none_enabled, Bench, Options, Watch, PERIOD_S};
+use fault_bench::{none_enabled, Bench, Options, SimKind, Watch, PERIOD_S};
 use tether_drivers::cia402::Pacing;
 use tether_hal::cycle::{ControlCycle, CycleReport};
 use tether_host::run::{run_phase, stop_safely, OverrunPolicy, RunError};
@@ -41,8 +42,13 @@ const AT: u64 = 300;
 const LAG: Duration = Duration::from_millis(5);
 
 async fn bench(pacing: Pacing) -> Bench {
+    let sim = match pacing {
+        Pacing::RealTime => SimKind::RealTime { drop_rate: 0.0 },
+        Pacing::LockStep { .. } => SimKind::Stepped,
+    };
     Bench::enabled(Options {
         pacing,
+        sim,
         ..Options::default()
     })
     .await

@@ -2,8 +2,9 @@
 //! `sdo_retries` (2) times, and counted; a drive that stays silent fails bring-up after
 //! exactly `sdo_retries + 1` attempts, naming bus, node, step and object; an abort is an
 //! answer and is never retried; a lost boot-up or NMT start is sent again the same way.
-//! Six real drive firmwares (lock-step pump) on the in-process bus; the frames are lost or
-//! replaced at the host's endpoint ([`Tap`]), so each test says exactly which.
+//! Six real drive firmwares behind the lock-step stepper; the frames are lost or replaced
+//! at the host's end ([`Tap`]), so each test says exactly which. The tap never says the
+//! bus is settled, so each SDO time-out runs its course on tokio's (paused) clock.
 
 mod fault_bench;
 
@@ -15,13 +16,12 @@ use std::time::Duration;
 use tether_canopen::sdo::{ObjectAddr, SdoFailure};
 use tether_canopen::CanMsg;
 use tether_drivers::cia402::{bring_up, BringUpError, Cia402Rig, RigBusConfig, Step};
-use tether_drivers::{
-    BusError, BusStats, CanAnyFrame, CanBus, Received, TokioClock, VirtualBus, VirtualEndpoint,
-};
+use tether_drivers::{BusError, BusStats, CanAnyFrame, CanBus, Received};
+use tether_firmware_sim::sim::stepped::SteppedBus;
 use tether_hal::axis::{DriveState, MotorDrive};
 use tether_hal::cycle::ControlCycle;
 use tether_models::stewart::LeaderPlant;
-use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep, LockStepSim};
+use tether_tests::sim::{leader_config, leader_sim, stepped, stepped_clock, with_rig};
 
 /// The drive whose frames the tests touch (axis 2).
 const NODE: u8 = 3;
@@ -45,9 +45,11 @@ enum Fault {
     LoseFirstStart,
 }
 
-/// The host's endpoint with a fault, logging the SDO requests to [`NODE`].
+type Bus = Arc<SteppedBus<LeaderPlant>>;
+
+/// The host's end with a fault, logging the SDO requests to [`NODE`].
 struct Tap {
-    inner: VirtualEndpoint,
+    inner: Bus,
     fault: Fault,
     hits: AtomicU32,
     /// Reset-communication commands sent that reach [`NODE`].
@@ -188,24 +190,24 @@ impl CanBus for Tap {
     fn supports_fd(&self) -> bool {
         self.inner.supports_fd()
     }
+    // Not `settled`: bring-up's SDO retry counts a time-out only once its deadline has
+    // passed on tokio's clock, which a wait cut short by a settled bus never moves.
 }
 
 struct Setup {
-    bus: VirtualBus,
-    sim: LockStepSim<LeaderPlant>,
+    bus: Bus,
     config: RigBusConfig,
     tap: Tap,
     requests: Arc<Mutex<Vec<(u8, ObjectAddr)>>>,
 }
 
 fn setup(fault: Fault) -> Setup {
-    let bus = VirtualBus::new("leader");
     let rig = leader_sim();
     let config = leader_config(rig.plant());
-    let sim = spawn_lockstep(rig, bus.endpoint("sim"), Duration::from_millis(2));
+    let bus = stepped(rig);
     let requests = Arc::new(Mutex::new(Vec::new()));
     let tap = Tap {
-        inner: bus.endpoint("host"),
+        inner: bus.clone(),
         fault,
         hits: AtomicU32::new(0),
         resets: AtomicU32::new(0),
@@ -213,28 +215,18 @@ fn setup(fault: Fault) -> Setup {
     };
     Setup {
         bus,
-        sim,
         config,
         tap,
         requests,
     }
 }
 
-/// What stays alive after bring-up: the bus and its simulator.
-struct Kept {
-    _bus: VirtualBus,
-    sim: LockStepSim<LeaderPlant>,
-}
-
-/// Bring the rig up; the outcome, how long it took, and the bus with its simulator.
-async fn up(s: Setup) -> (Result<Cia402Rig<Tap>, BringUpError>, Duration, Kept) {
+/// Bring the rig up; the outcome, how long it took (on tokio's paused clock), and the
+/// bus with its simulator.
+async fn up(s: Setup) -> (Result<Cia402Rig<Tap>, BringUpError>, Duration, Bus) {
     let t0 = tokio::time::Instant::now();
-    let r = bring_up(s.tap, s.config, Arc::new(TokioClock::new())).await;
-    let kept = Kept {
-        _bus: s.bus,
-        sim: s.sim,
-    };
-    (r, t0.elapsed(), kept)
+    let r = bring_up(s.tap, s.config, stepped_clock(&s.bus)).await;
+    (r, t0.elapsed(), s.bus)
 }
 
 /// How many SDO requests (not aborts) the host sent to [`NODE`] about `addr`.
@@ -298,7 +290,7 @@ async fn a_write_whose_answer_is_lost_is_written_again_and_holds() {
     let rig = r.expect("the write is retried");
     assert_eq!(retries_of(&rig).0, 1);
     assert_eq!(requests_for(&log, producer), 2);
-    let held = sim.sim.rig().drives()[2].node().od().read_u16(0x1017, 0);
+    let held = with_rig(&sim, |r| r.drives()[2].node().od().read_u16(0x1017, 0));
     assert_eq!(held.unwrap(), want);
 }
 
@@ -457,18 +449,20 @@ async fn bring_up_through_loss(rate: f64) -> Vec<(&'static str, u64, u64, Vec<u6
     })
     .await
     .unwrap_or_else(|(rig, e)| panic!("{:.0} % loss: {rig} bring-up: {e}", rate * 100.0));
-    [("leader", &b.leader), ("follower", &b.follower)]
-        .into_iter()
-        .map(|(name, r)| {
-            let s = r.stats();
-            (
-                name,
-                s.sdo_retries,
-                s.nmt_retries,
-                s.sdo_retries_per_axis.clone(),
-            )
-        })
-        .collect()
+    [
+        ("leader", b.leader.stats()),
+        ("follower", b.follower.stats()),
+    ]
+    .into_iter()
+    .map(|(name, s)| {
+        (
+            name,
+            s.sdo_retries,
+            s.nmt_retries,
+            s.sdo_retries_per_axis.clone(),
+        )
+    })
+    .collect()
 }
 
 #[tokio::test(start_paused = true)]

@@ -1,5 +1,5 @@
 //! Bring-up of the CiA 402 axis driver against six real drive firmwares on the in-process
-//! bus (lock-step pump): the packed layout as the drives hold it afterwards, profile and
+//! lock-step stepper: the packed layout as the drives hold it afterwards, profile and
 //! identity checks, silent nodes, and the frame budget against the traffic it predicts.
 
 use std::sync::Arc;
@@ -8,48 +8,45 @@ use std::time::Duration;
 use tether_drivers::cia402::{
     bring_up, BringUpError, Cia402Rig, ExpectedIdentity, RigBusConfig, Step,
 };
-use tether_drivers::{TokioClock, VirtualBus, VirtualEndpoint};
 use tether_firmware_sim::sim::rig::AxisFaults;
+use tether_firmware_sim::sim::stepped::SteppedBus;
 use tether_hal::axis::{DriveState, MotorDrive};
 use tether_hal::cycle::ControlCycle;
 use tether_models::stewart::LeaderPlant;
-use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep, LockStepSim};
+use tether_tests::sim::{
+    frames_seen, leader_config, leader_sim, recorder, stepped_clock, stepped_with, with_rig, Seen,
+    Unsettled,
+};
+
+type Bus = Arc<SteppedBus<LeaderPlant>>;
 
 struct Setup {
-    bus: VirtualBus,
-    host: VirtualEndpoint,
-    sim: LockStepSim<LeaderPlant>,
+    /// The host's end, and the simulator behind it.
+    bus: Bus,
+    /// Every frame on the bus.
+    seen: Seen,
     config: RigBusConfig,
 }
 
 fn setup(faults: &[(usize, AxisFaults)]) -> Setup {
-    let bus = VirtualBus::new("leader");
     let mut rig = leader_sim();
     for &(axis, f) in faults {
         rig.set_faults(axis, f);
     }
     let config = leader_config(rig.plant());
-    let sim = spawn_lockstep(rig, bus.endpoint("sim"), Duration::from_millis(2));
-    let host = bus.endpoint("host");
+    let (tap, seen) = recorder();
     Setup {
-        bus,
-        host,
-        sim,
+        bus: stepped_with("leader", rig, Some(tap)),
+        seen,
         config,
     }
 }
 
-async fn up(
-    s: Setup,
-) -> (
-    Cia402Rig<VirtualEndpoint>,
-    LockStepSim<LeaderPlant>,
-    VirtualBus,
-) {
-    let rig = bring_up(s.host, s.config, Arc::new(TokioClock::new()))
+async fn up(s: Setup) -> (Cia402Rig<Bus>, Bus) {
+    let rig = bring_up(s.bus.clone(), s.config, stepped_clock(&s.bus))
         .await
         .expect("bring-up");
-    (rig, s.sim, s.bus)
+    (rig, s.bus)
 }
 
 fn u32_of(d: &tether_canopen::sdo::SdoData) -> u32 {
@@ -58,7 +55,7 @@ fn u32_of(d: &tether_canopen::sdo::SdoData) -> u32 {
 
 #[tokio::test(start_paused = true)]
 async fn six_nodes_come_up_with_the_packed_layout() {
-    let (mut rig, sim, _bus) = up(setup(&[])).await;
+    let (mut rig, sim) = up(setup(&[])).await;
     for a in rig.axes() {
         assert_eq!(a.status().state, DriveState::Disabled, "nothing enabled");
     }
@@ -139,19 +136,19 @@ async fn six_nodes_come_up_with_the_packed_layout() {
 
 #[tokio::test(start_paused = true)]
 async fn the_frame_budget_matches_the_traffic() {
-    let (mut rig, _sim, bus) = up(setup(&[])).await;
+    let (mut rig, bus) = up(setup(&[])).await;
     // Steady state: disabled drives hold, nothing changes. Count over a multiple of every
     // period in the layout (10 ms status timer, 50 ms heartbeats, 50-cycle refresh).
     for _ in 0..50 {
         rig.cycle().await.unwrap();
     }
-    let before = bus.stats().tx_frames;
+    let before = bus.wire_stats().tx_frames;
     let cycles = 500u64;
     for _ in 0..cycles {
         let r = rig.cycle().await.unwrap();
         assert_eq!(r.missing_feedback, 0);
     }
-    let frames = (bus.stats().tx_frames - before) as f64 / cycles as f64;
+    let frames = (bus.wire_stats().tx_frames - before) as f64 / cycles as f64;
     let budget = rig.frame_budget();
     let predicted: f64 = budget.iter().map(|b| b.per_cycle).sum();
     eprintln!("frames per cycle: measured {frames:.3}, budget {predicted:.3}");
@@ -174,7 +171,7 @@ async fn a_wrong_vendor_id_is_refused_naming_node_and_values() {
         vendor_id: 0x1234_5678,
         product_code: 0x0000_0402,
     });
-    let e = match bring_up(s.host, s.config, Arc::new(TokioClock::new())).await {
+    let e = match bring_up(s.bus.clone(), s.config, stepped_clock(&s.bus)).await {
         Err(e) => e,
         Ok(_) => panic!("a foreign drive was accepted"),
     };
@@ -194,17 +191,9 @@ async fn a_wrong_vendor_id_is_refused_naming_node_and_values() {
     assert!(msg.contains("expected vendor id 0x12345678"), "{msg}");
     assert!(msg.contains("found vendor id 0x54455448"), "{msg}");
     // Nothing was configured: the drives still have their own mapping (RPDO1 cw + target).
-    let d = s.sim.rig().drives()[0]
-        .node()
-        .od()
-        .read_u8(0x1600, 0)
-        .unwrap();
+    let d = with_rig(&s.bus, |r| r.drives()[0].node().od().read_u8(0x1600, 0)).unwrap();
     assert_eq!(d, 2);
-    let rpdo1_entry = s.sim.rig().drives()[0]
-        .node()
-        .od()
-        .read_u32(0x1600, 1)
-        .unwrap();
+    let rpdo1_entry = with_rig(&s.bus, |r| r.drives()[0].node().od().read_u32(0x1600, 1)).unwrap();
     assert_eq!(rpdo1_entry, 0x6040_0010, "default mapping untouched");
 }
 
@@ -215,7 +204,7 @@ async fn a_silent_node_is_named_at_boot_up_and_at_its_first_sdo() {
         ..Default::default()
     };
     let s = setup(&[(2, silent)]);
-    let e = match bring_up(s.host, s.config, Arc::new(TokioClock::new())).await {
+    let e = match bring_up(s.bus.clone(), s.config, stepped_clock(&s.bus)).await {
         Err(e) => e,
         Ok(_) => panic!("a dead node was accepted"),
     };
@@ -229,7 +218,8 @@ async fn a_silent_node_is_named_at_boot_up_and_at_its_first_sdo() {
     s.config.bring_up.reset_communication = false;
     let attempts = u32::from(s.config.sdo_retries) + 1;
     let t0 = tokio::time::Instant::now();
-    let e = match bring_up(s.host, s.config, Arc::new(TokioClock::new())).await {
+    let host = Unsettled(s.bus.clone());
+    let e = match bring_up(host, s.config, stepped_clock(&s.bus)).await {
         Err(e) => e,
         Ok(_) => panic!("a dead node was accepted"),
     };
@@ -254,6 +244,11 @@ async fn a_silent_node_is_named_at_boot_up_and_at_its_first_sdo() {
         waited >= each * attempts && waited < each * (attempts + 1),
         "waited the 200 ms SDO timeout once per attempt ({attempts}): {waited:?}"
     );
+    let asked = frames_seen(&s.seen)
+        .iter()
+        .filter(|(_, id, d)| *id == 0x603 && d.first().is_some_and(|b| b >> 5 != 4))
+        .count();
+    assert_eq!(asked, attempts as usize, "one SDO request per attempt");
 }
 
 #[tokio::test(start_paused = true)]
@@ -261,7 +256,7 @@ async fn a_cycle_period_the_drives_cannot_step_is_refused_naming_node_and_object
     // The drives run their loops in 100 µs steps (0x2004:1): 2050 µs falls between two.
     let mut s = setup(&[]);
     s.config.cycle_period_us = 2050;
-    let e = match bring_up(s.host, s.config, Arc::new(TokioClock::new())).await {
+    let e = match bring_up(s.bus.clone(), s.config, stepped_clock(&s.bus)).await {
         Err(e) => e,
         Ok(_) => panic!("a cycle period between two loop steps was accepted"),
     };
@@ -280,10 +275,6 @@ async fn a_cycle_period_the_drives_cannot_step_is_refused_naming_node_and_object
         "{e:?}"
     );
     assert!(msg.contains("0x1006:0"), "{msg}");
-    let stored = s.sim.rig().drives()[0]
-        .node()
-        .od()
-        .read_u32(0x1006, 0)
-        .unwrap();
+    let stored = with_rig(&s.bus, |r| r.drives()[0].node().od().read_u32(0x1006, 0)).unwrap();
     assert_eq!(stored, 0, "the refused period was not stored");
 }

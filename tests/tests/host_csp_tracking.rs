@@ -3,23 +3,18 @@
 //! drives interpolating between 2 ms SYNCs over 0x1006.
 
 use std::f64::consts::TAU;
-use std::sync::Arc;
-use std::time::Duration;
-
 use tether_drivers::cia402::bring_up;
-use tether_drivers::{TokioClock, VirtualBus};
 use tether_hal::axis::{Command, DriveState, Encoder, MotorDrive};
 use tether_hal::cycle::ControlCycle;
 use tether_models::plant::Plant;
-use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep};
+use tether_tests::sim::{leader_config, leader_sim, stepped, stepped_clock, with_rig};
 
 #[tokio::test(start_paused = true)]
 async fn csp_tracks_a_slow_sine_on_all_six_legs() {
-    let bus = VirtualBus::new("leader");
     let sim_rig = leader_sim();
     let config = leader_config(sim_rig.plant());
-    let sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
-    let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+    let bus = stepped(sim_rig);
+    let mut rig = bring_up(&*bus, config, stepped_clock(&bus))
         .await
         .expect("bring-up");
     rig.enable_all().await.expect("enable");
@@ -89,10 +84,9 @@ async fn csp_tracks_a_slow_sine_on_all_six_legs() {
         }
         rig.cycle().await.unwrap();
     }
-    let s = sim.rig();
     for (i, a) in rig.axis_list().iter().enumerate() {
         let host = a.sample().unwrap().position;
-        let truth = s.plant().axis_position(i);
+        let truth = with_rig(&bus, |s| s.plant().axis_position(i));
         assert!(
             (host - truth).abs() < 0.1e-6, // about 3 counts
             "axis {i}: host {host} m, plant {truth} m"

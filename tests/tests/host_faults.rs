@@ -2,33 +2,29 @@
 //! reset through the API, and set points that jump or leave the soft limits are refused.
 
 use std::sync::Arc;
-use std::time::Duration;
 
 use tether_drivers::cia402::{bring_up, AxisError, Cia402Rig, RigError};
-use tether_drivers::{TokioClock, VirtualBus, VirtualEndpoint};
 use tether_firmware_sim::sim::rig::AxisFaults;
+use tether_firmware_sim::sim::stepped::SteppedBus;
 use tether_hal::axis::{Command, DriveState, Encoder, Error, ErrorKind, FaultCause, MotorDrive};
 use tether_hal::cycle::ControlCycle;
 use tether_models::stewart::LeaderPlant;
-use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep, LockStepSim};
+use tether_tests::sim::{leader_config, leader_sim, stepped, stepped_clock, with_rig};
 
-async fn enabled_rig() -> (
-    Cia402Rig<VirtualEndpoint>,
-    LockStepSim<LeaderPlant>,
-    VirtualBus,
-) {
-    let bus = VirtualBus::new("leader");
+type Bus = Arc<SteppedBus<LeaderPlant>>;
+
+async fn enabled_rig() -> (Cia402Rig<Bus>, Bus) {
     let sim_rig = leader_sim();
     let config = leader_config(sim_rig.plant());
-    let sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
-    let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+    let bus = stepped(sim_rig);
+    let mut rig = bring_up(bus.clone(), config, stepped_clock(&bus))
         .await
         .expect("bring-up");
     rig.enable_all().await.expect("enable");
-    (rig, sim, bus)
+    (rig, bus)
 }
 
-fn hold(rig: &mut Cia402Rig<VirtualEndpoint>, targets: &[f64]) {
+fn hold(rig: &mut Cia402Rig<Bus>, targets: &[f64]) {
     for (a, &x) in rig.axes().iter_mut().zip(targets) {
         if a.is_enabled() {
             a.set_command(Command::Position {
@@ -42,15 +38,17 @@ fn hold(rig: &mut Cia402Rig<VirtualEndpoint>, targets: &[f64]) {
 
 #[tokio::test(start_paused = true)]
 async fn over_current_is_a_typed_fault_and_fault_reset_clears_it() {
-    let (mut rig, sim, _bus) = enabled_rig().await;
+    let (mut rig, sim) = enabled_rig().await;
     let targets: Vec<f64> = rig.axes().iter().map(|a| a.position().unwrap()).collect();
-    sim.rig().set_faults(
-        3,
-        AxisFaults {
-            current_offset_a: 6.0,
-            ..Default::default()
-        },
-    );
+    with_rig(&sim, |r| {
+        r.set_faults(
+            3,
+            AxisFaults {
+                current_offset_a: 6.0,
+                ..Default::default()
+            },
+        )
+    });
     let mut seen = None;
     for k in 0..20 {
         hold(&mut rig, &targets);
@@ -98,7 +96,7 @@ async fn over_current_is_a_typed_fault_and_fault_reset_clears_it() {
     assert_eq!(e.kind(), ErrorKind::Timeout);
     assert!(e.to_string().contains("node 4"), "{e}");
     // Cause gone: the reset clears it, the drive ends disabled and can be enabled again.
-    sim.rig().set_faults(3, AxisFaults::default());
+    with_rig(&sim, |r| r.set_faults(3, AxisFaults::default()));
     rig.fault_reset(3).await.expect("fault reset");
     assert_eq!(rig.axis_list()[3].status().state, DriveState::Disabled);
     assert_eq!(rig.axis_list()[3].error_code(), 0);
@@ -108,7 +106,7 @@ async fn over_current_is_a_typed_fault_and_fault_reset_clears_it() {
 
 #[tokio::test(start_paused = true)]
 async fn jumps_and_out_of_limit_set_points_are_refused_and_not_sent() {
-    let (mut rig, _sim, _bus) = enabled_rig().await;
+    let (mut rig, _sim) = enabled_rig().await;
     let targets: Vec<f64> = rig.axes().iter().map(|a| a.position().unwrap()).collect();
     let max_step = rig.config().axes[0].max_step;
     let a = &mut rig.axes()[0];

@@ -2,27 +2,25 @@
 //! and CST through the packed layout, and the quick-stop and disable walks.
 
 use std::sync::Arc;
-use std::time::Duration;
 
 use tether_drivers::cia402::{bring_up, Cia402Rig, PdoLayout, RigBusConfig};
-use tether_drivers::{TokioClock, VirtualBus, VirtualEndpoint};
+use tether_firmware_sim::sim::stepped::SteppedBus;
 use tether_hal::axis::{Command, DriveState, Encoder, Mode, MotorDrive};
 use tether_hal::cycle::ControlCycle;
 use tether_models::stewart::LeaderPlant;
-use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep, LockStepSim};
+use tether_tests::sim::{leader_config, leader_sim, stepped, stepped_clock};
 
-async fn rig_with(
-    edit: impl FnOnce(&mut RigBusConfig),
-) -> (Cia402Rig<VirtualEndpoint>, LockStepSim<LeaderPlant>) {
-    let bus = VirtualBus::new("leader");
+type Bus = Arc<SteppedBus<LeaderPlant>>;
+
+async fn rig_with(edit: impl FnOnce(&mut RigBusConfig)) -> (Cia402Rig<Bus>, Bus) {
     let sim_rig = leader_sim();
     let mut config = leader_config(sim_rig.plant());
     edit(&mut config);
-    let sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
-    let rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+    let bus = stepped(sim_rig);
+    let rig = bring_up(bus.clone(), config, stepped_clock(&bus))
         .await
         .expect("bring-up");
-    (rig, sim)
+    (rig, bus)
 }
 
 #[tokio::test(start_paused = true)]

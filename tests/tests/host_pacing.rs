@@ -1,6 +1,7 @@
 //! Cycle pacing: real-time deadlines on tokio's (here paused) clock with skipped cycles
-//! counted when the controller is late, determinism of lock-step runs across threads, and a dead
-//! simulator turned into an error that names the bus.
+//! counted when the controller is late (against tether-sim's runner in real time),
+//! determinism of lock-step runs across threads, and a dead simulator (the lock-step
+//! stepper's) turned into an error that names the bus.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -8,9 +9,13 @@ use std::time::Duration;
 use tether_drivers::cia402::{bring_up, Pacing, RigBusConfig, RigError};
 use tether_drivers::{TokioClock, VirtualBus, VirtualEndpoint};
 use tether_firmware_sim::sim::rig::AxisFaults;
+use tether_firmware_sim::sim::runner::{Mode, RunOptions};
+use tether_firmware_sim::sim::stepped::SimFailure;
 use tether_hal::axis::{Command, Encoder, Error, ErrorKind, MotorDrive};
 use tether_hal::cycle::ControlCycle;
-use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep, spawn_threaded};
+use tether_tests::sim::{
+    leader_config, leader_sim, spawn_runner, spawn_threaded, stepped_clock, stepped_with,
+};
 
 #[tokio::test(start_paused = true)]
 async fn real_time_cycles_sit_on_the_deadline_grid_and_late_controllers_skip() {
@@ -18,7 +23,11 @@ async fn real_time_cycles_sit_on_the_deadline_grid_and_late_controllers_skip() {
     let sim_rig = leader_sim();
     let mut config = leader_config(sim_rig.plant());
     config.pacing = Pacing::RealTime;
-    let _sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
+    let sim = spawn_runner(
+        sim_rig,
+        bus.endpoint("sim"),
+        RunOptions::new(Mode::RealTime),
+    );
     let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
         .await
         .expect("bring-up");
@@ -41,6 +50,8 @@ async fn real_time_cycles_sit_on_the_deadline_grid_and_late_controllers_skip() {
     assert_eq!(r.missing_feedback, 0);
     let json = serde_json::to_string(rig.stats()).unwrap();
     assert!(json.contains("\"pacing\":\"real_time\""), "{json}");
+    let (_, stats) = sim.stop().await;
+    assert_eq!(stats.dropped_in + stats.dropped_out, 0);
 }
 
 /// Enable and move a little in lock-step; what the host saw, cycle by cycle.
@@ -151,21 +162,29 @@ fn lock_step_runs_are_repeatable_across_threads() {
 
 #[tokio::test(start_paused = true)]
 async fn a_dead_simulator_is_an_error_naming_the_bus() {
-    let bus = VirtualBus::new("follower");
     let sim_rig = leader_sim();
     let mut config = leader_config(sim_rig.plant());
     config.name = "follower".into();
-    let sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
-    let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+    let bus = stepped_with("follower", sim_rig, None);
+    let mut rig = bring_up(bus.clone(), config, stepped_clock(&bus))
         .await
         .expect("bring-up");
     rig.cycle().await.unwrap();
-    drop(sim);
+    // The simulator panics at the next frame it gets: from then on nothing answers.
+    bus.panic_at(tether_hal::Instant::ZERO);
     let t0 = tokio::time::Instant::now();
     let e = rig.cycle().await.unwrap_err();
     eprintln!("{e}");
     assert!(matches!(e, RigError::Stalled { .. }), "{e:?}");
     assert_eq!(e.kind(), ErrorKind::Timeout);
     assert!(e.to_string().contains("`follower`"), "{e}");
-    assert_eq!(t0.elapsed(), Duration::from_millis(2000), "the watchdog");
+    // The 2 s watchdog is not waited out: a settled bus ends the wait at once.
+    assert_eq!(t0.elapsed(), Duration::ZERO, "the watchdog");
+    assert!(!bus.alive());
+    let outcome = bus.finish();
+    assert!(
+        matches!(&outcome.result, Err(SimFailure::Panic(m)) if m.contains("injected panic")),
+        "{:?}",
+        outcome.result.as_ref().err()
+    );
 }

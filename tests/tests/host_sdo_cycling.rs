@@ -2,24 +2,19 @@
 //! a drive that goes silent is named by its SDO timeout, flagged missing every cycle, and
 //! reported lost once its heartbeat is overdue.
 
-use std::sync::Arc;
-use std::time::Duration;
-
 use tether_canopen::sdo::SdoFailure;
 use tether_drivers::cia402::{bring_up, AxisError, RigError};
-use tether_drivers::{TokioClock, VirtualBus};
 use tether_firmware_sim::sim::rig::AxisFaults;
 use tether_hal::axis::{DriveState, Encoder, Error, ErrorKind, FaultCause, MotorDrive};
 use tether_hal::cycle::ControlCycle;
-use tether_tests::sim::{leader_config, leader_sim, spawn_lockstep};
+use tether_tests::sim::{leader_config, leader_sim, stepped, stepped_clock, with_rig};
 
 #[tokio::test(start_paused = true)]
 async fn sdo_reads_complete_during_cycling_without_losing_a_tpdo() {
-    let bus = VirtualBus::new("leader");
     let sim_rig = leader_sim();
     let config = leader_config(sim_rig.plant());
-    let _sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
-    let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+    let bus = stepped(sim_rig);
+    let mut rig = bring_up(&*bus, config, stepped_clock(&bus))
         .await
         .expect("bring-up");
     rig.enable_all().await.unwrap();
@@ -60,20 +55,21 @@ async fn sdo_reads_complete_during_cycling_without_losing_a_tpdo() {
 
 #[tokio::test(start_paused = true)]
 async fn a_drive_that_goes_silent_times_out_named_and_is_reported_lost() {
-    let bus = VirtualBus::new("leader");
     let sim_rig = leader_sim();
     let config = leader_config(sim_rig.plant());
-    let sim = spawn_lockstep(sim_rig, bus.endpoint("sim"), Duration::from_millis(2));
-    let mut rig = bring_up(bus.endpoint("host"), config, Arc::new(TokioClock::new()))
+    let bus = stepped(sim_rig);
+    let mut rig = bring_up(&*bus, config, stepped_clock(&bus))
         .await
         .expect("bring-up");
-    sim.rig().set_faults(
-        2,
-        AxisFaults {
-            silent: true,
-            ..Default::default()
-        },
-    );
+    with_rig(&bus, |r| {
+        r.set_faults(
+            2,
+            AxisFaults {
+                silent: true,
+                ..Default::default()
+            },
+        )
+    });
     let start = rig.core().next_cycle_index();
     let e = rig.sdo_read(2, 0x1000, 0).await.unwrap_err();
     let took = rig.core().next_cycle_index() - start;

@@ -1,27 +1,35 @@
 //! The bench of the fault-matrix tests (`docs/fault-matrix.md`, `tests/tests/fault_*.rs`):
 //! both rigs as `tether demo` wires them — the committed sim descriptions on in-process
 //! buses, the CLI's unit scaling and limits, the teleoperation model — with faults injected
-//! through tether-sim (sim file `[faults]`, [`SimRig::set_faults`], the runner's frame
-//! drops) or the virtual bus (error frames). Runs on tokio's paused clock: time bounds are
-//! exact and the tests take no wall time waiting.
+//! through tether-sim (sim file `[faults]`, [`SimRig::set_faults`] between steps, the
+//! simulator's frame drops) or at the host's end of the bus (error frames, loss).
+//!
+//! In lock-step ([`SimKind::Stepped`], the default) each rig is behind `tether demo`'s
+//! stepper ([`SteppedBus`]): one thread, and a wait on a settled bus ends at once. In real
+//! time ([`SimKind::RealTime`]) tether-sim's runner serves each rig over the in-process
+//! virtual bus on tokio's clock. Runs on tokio's paused clock: time bounds are exact and
+//! the tests take no wall time waiting.
 
 #![allow(dead_code)] // each fault_*.rs uses its own part of the bench
 
+use std::collections::VecDeque;
 use std::future::Future;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
-use std::time::Duration;
+use std::sync::{Arc, Mutex};
 
 use tether_drivers::cia402::{
     bring_up, AxisConfig, BringUpError, Cia402Rig, Pacing, RigBusConfig, SoftLimits,
 };
+use tether_drivers::socketcan::{CanError, CanErrorFrame};
 use tether_drivers::{
     BusError, BusStats, CanAnyFrame, CanBus, EndpointConfig, Received, SharedClock, TokioClock,
     VirtualBus, VirtualEndpoint,
 };
 use tether_firmware_sim::sim::config::{BuiltRig, FaultPlan, PlantDesc, RigKind, SimRigConfig};
+use tether_firmware_sim::sim::lockstep::{Events, LockStepOptions};
 use tether_firmware_sim::sim::rig::SimRig;
-use tether_firmware_sim::sim::runner::{self, Mode, RunOptions, RunnerStats, SimError};
+use tether_firmware_sim::sim::runner::{Mode, RunOptions, RunnerStats};
+use tether_firmware_sim::sim::stepped::SteppedBus;
 use tether_hal::axis::{AxisKind, Mode as DriveMode};
 use tether_hal::cycle::ControlCycle;
 use tether_host::run::{AxisCurrents, LoopPlacement, Observer, Overrun, OverrunPolicy, RunPlan};
@@ -30,7 +38,7 @@ use tether_host::teleop::{build_model, CycleRecord, Feedback, Phase, Setpoints, 
 use tether_models::plant::Plant;
 use tether_models::puma::{FollowerPlant, FollowerRig};
 use tether_models::stewart::{LeaderPlant, LeaderRig};
-use tether_tests::sim::{spawn_lockstep, LockStepSim};
+use tether_tests::sim::{recorder, spawn_runner, RunnerSim, Seen};
 
 /// SYNC period of every bench run, s (the demo's).
 pub const PERIOD_S: f64 = 0.002;
@@ -38,8 +46,9 @@ pub const PERIOD_S: f64 = 0.002;
 /// How the simulators move time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SimKind {
-    /// One SYNC period per SYNC (a pump whose rig the test can reach between cycles).
-    Pump,
+    /// One SYNC period per SYNC: `tether demo`'s stepper, whose rig the test can reach
+    /// between cycles.
+    Stepped,
     /// tether-sim's runner in real time (on the paused clock): time goes on without SYNC,
     /// as for real drives. `drop_rate` is the runner's own frame loss, each direction, from
     /// boot on; [`Bench::set_loss`] adds loss at the simulator's endpoint at any time.
@@ -88,7 +97,7 @@ impl LossControl {
     }
 }
 
-/// A simulator's endpoint that loses frames as its [`LossControl`] says.
+/// A real-time simulator's endpoint that loses frames as its [`LossControl`] says.
 pub struct Lossy {
     inner: VirtualEndpoint,
     loss: Arc<LossControl>,
@@ -158,7 +167,7 @@ pub struct Options {
     pub follower_faults: FaultPlan,
     /// [`Cia402Rig::set_lost_after_missing_cycles`] of both rigs (the CLI's setting).
     pub lost_after_missing: u32,
-    /// Keep a monitor endpoint on each bus that sees every frame.
+    /// Keep a monitor on each bus that sees every frame.
     pub monitor: bool,
     /// The host's heartbeat consumer timeout of the drives, ms (`None`: the default).
     pub drive_timeout_ms: Option<u16>,
@@ -168,7 +177,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             pacing: Pacing::LockStep { watchdog_ms: 2000 },
-            sim: SimKind::Pump,
+            sim: SimKind::Stepped,
             leader_faults: FaultPlan::default(),
             follower_faults: FaultPlan::default(),
             lost_after_missing: 10,
@@ -178,74 +187,263 @@ impl Default for Options {
     }
 }
 
-type RunnerTask<P> = tokio::task::JoinHandle<(SimRig<P>, RunnerStats, Result<(), SimError>)>;
-
 /// A simulated rig being served.
 pub enum Sim<P: Plant + Send + 'static> {
-    /// The lock-step pump; its rig is reachable between cycles.
-    Pump(LockStepSim<P>),
-    /// The real-time runner on a task of its own.
-    Runner {
-        /// Set to stop the runner.
-        stop: tokio::sync::watch::Sender<bool>,
-        /// The runner; gives the rig back.
-        task: RunnerTask<P>,
-    },
+    /// Behind the lock-step stepper; its rig is reachable between cycles.
+    Stepped(Arc<SteppedBus<P>>),
+    /// tether-sim's runner in real time on a task of its own.
+    Runner(RunnerSim<P>),
 }
 
 impl<P: Plant + Send + 'static> Sim<P> {
-    /// The pump's rig (panics for a runner: its rig is on its task).
-    pub fn rig(&self) -> std::sync::MutexGuard<'_, SimRig<P>> {
+    /// Work on the stepped rig between two cycles (panics for a runner, whose rig is on
+    /// its task, and for a simulator that panicked).
+    pub fn with_rig<R>(&self, f: impl FnOnce(&mut SimRig<P>) -> R) -> R {
         match self {
-            Sim::Pump(p) => p.rig(),
-            Sim::Runner { .. } => panic!("a runner's rig is reached through stop()"),
+            Sim::Stepped(bus) => bus.with_rig(f).expect("the simulator is alive"),
+            Sim::Runner(_) => panic!("a runner's rig is reached through stop()"),
         }
     }
 
-    /// Stop a runner and take its rig and statistics back.
+    /// End the simulator: its rig and traffic (panics if it failed).
     pub async fn stop(self) -> (SimRig<P>, RunnerStats) {
         match self {
-            Sim::Runner { stop, task } => {
-                let _ = stop.send(true);
-                let (rig, stats, r) = task.await.expect("runner task");
-                r.expect("the runner ran cleanly");
-                (rig, stats)
+            Sim::Runner(r) => r.stop().await,
+            Sim::Stepped(bus) => {
+                let out = bus.finish();
+                out.result.expect("the simulator ran cleanly");
+                (*out.rig.expect("the simulator did not panic"), out.stats)
             }
-            Sim::Pump(_) => panic!("a pump's rig is reached through rig()"),
         }
     }
 }
 
-fn spawn<P: Plant + Send + 'static>(
+/// What the host's end has waiting before whatever the simulator sends next.
+enum Pending {
+    Frame(Received),
+    Error(CanErrorFrame, tether_hal::Instant),
+}
+
+/// The host's end of a stepped bus, with error frames injected in bus order. A bus-off
+/// controller sends nothing until the host has read that it went off.
+pub struct SteppedEnd<P: Plant + Send + 'static> {
+    bus: Arc<SteppedBus<P>>,
+    pending: Arc<Mutex<VecDeque<Pending>>>,
+}
+
+impl<P: Plant + Send + 'static> SteppedEnd<P> {
+    /// Whether a bus-off waits for the host: its controller sends nothing until then.
+    fn off(&self) -> bool {
+        self.pending
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .iter()
+            .any(|p| matches!(p, Pending::Error(f, _) if CanError::from(*f).is_bus_off()))
+    }
+
+    fn take(&self) -> Option<Result<Received, BusError>> {
+        let p = self
+            .pending
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .pop_front()?;
+        Some(match p {
+            Pending::Frame(rx) => Ok(rx),
+            Pending::Error(frame, timestamp) => Err(BusError::ErrorFrame {
+                bus: self.bus.name().to_owned(),
+                error: CanError::from(frame),
+                timestamp,
+            }),
+        })
+    }
+}
+
+/// A rig's end of its bus.
+pub enum HostEnd<P: Plant + Send + 'static> {
+    /// The stepper's.
+    Stepped(SteppedEnd<P>),
+    /// An endpoint of the virtual bus a runner serves.
+    Virtual(VirtualEndpoint),
+}
+
+impl<P: Plant + Send + 'static> HostEnd<P> {
+    /// The host's clock: the stepped bus's simulated time, or `real_time`.
+    fn clock(&self, real_time: &SharedClock) -> SharedClock {
+        match self {
+            HostEnd::Stepped(s) => Arc::new(s.bus.clock()),
+            HostEnd::Virtual(_) => real_time.clone(),
+        }
+    }
+}
+
+impl<P: Plant + Send + 'static> CanBus for HostEnd<P> {
+    async fn send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
+        match self {
+            HostEnd::Stepped(s) if s.off() => Ok(()),
+            HostEnd::Stepped(s) => s.bus.send(frame).await,
+            HostEnd::Virtual(v) => v.send(frame).await,
+        }
+    }
+    async fn send_all(&self, frames: &[CanAnyFrame]) -> (usize, Result<(), BusError>) {
+        match self {
+            HostEnd::Stepped(s) if s.off() => (frames.len(), Ok(())),
+            HostEnd::Stepped(s) => s.bus.send_all(frames).await,
+            HostEnd::Virtual(v) => v.send_all(frames).await,
+        }
+    }
+    fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
+        match self {
+            HostEnd::Stepped(s) if s.off() => Ok(()),
+            HostEnd::Stepped(s) => s.bus.try_send(frame),
+            HostEnd::Virtual(v) => v.try_send(frame),
+        }
+    }
+    async fn recv(&self) -> Result<Received, BusError> {
+        match self {
+            HostEnd::Stepped(s) => match s.take() {
+                Some(r) => r,
+                None => s.bus.recv().await,
+            },
+            HostEnd::Virtual(v) => v.recv().await,
+        }
+    }
+    fn try_recv(&self) -> Result<Option<Received>, BusError> {
+        match self {
+            HostEnd::Stepped(s) => match s.take() {
+                Some(r) => r.map(Some),
+                None => s.bus.try_recv(),
+            },
+            HostEnd::Virtual(v) => v.try_recv(),
+        }
+    }
+    fn stats(&self) -> BusStats {
+        match self {
+            HostEnd::Stepped(s) => s.bus.stats(),
+            HostEnd::Virtual(v) => v.stats(),
+        }
+    }
+    fn name(&self) -> &str {
+        match self {
+            HostEnd::Stepped(s) => s.bus.name(),
+            HostEnd::Virtual(v) => v.name(),
+        }
+    }
+    fn supports_fd(&self) -> bool {
+        match self {
+            HostEnd::Stepped(s) => s.bus.supports_fd(),
+            HostEnd::Virtual(v) => v.supports_fd(),
+        }
+    }
+    fn settled(&self) -> bool {
+        match self {
+            HostEnd::Stepped(s) => {
+                s.pending
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .is_empty()
+                    && s.bus.settled()
+            }
+            HostEnd::Virtual(v) => v.settled(),
+        }
+    }
+}
+
+/// A bus's error frames: what its CAN controller would report to the host.
+#[derive(Clone)]
+pub struct BusFaults(Arc<dyn Fn(CanErrorFrame) + Send + Sync>);
+
+impl BusFaults {
+    /// The host's next receive after every frame already on the bus reports
+    /// [`BusError::ErrorFrame`] with this error.
+    pub fn inject_error(&self, frame: CanErrorFrame) {
+        (self.0)(frame)
+    }
+}
+
+/// Every frame on a bus since before boot.
+pub enum Monitor {
+    /// The stepper's tap.
+    Tap(Seen),
+    /// An endpoint of the virtual bus.
+    Endpoint(VirtualEndpoint),
+}
+
+/// One rig's simulator, the host's end, its error frames and its monitor.
+type Served<P> = (Sim<P>, HostEnd<P>, BusFaults, Option<Monitor>);
+
+/// Serve `rig` (described by `desc`) on a bus called `name` as `o` says.
+fn serve<P: Plant + Send + 'static>(
+    name: &str,
     rig: SimRig<P>,
-    endpoint: VirtualEndpoint,
-    kind: SimKind,
+    desc: &SimRigConfig,
+    o: &Options,
+    clock: &SharedClock,
     loss: Arc<LossControl>,
-) -> Sim<P> {
-    match kind {
-        SimKind::Pump => Sim::Pump(spawn_lockstep(
-            rig,
-            endpoint,
-            Duration::from_secs_f64(PERIOD_S),
-        )),
+) -> Served<P> {
+    match o.sim {
+        SimKind::Stepped => {
+            let (tap, seen) = match o.monitor {
+                true => {
+                    let (t, s) = recorder();
+                    (Some(t), Some(Monitor::Tap(s)))
+                }
+                false => (None, None),
+            };
+            // As `tether demo` runs its simulators.
+            let opts = LockStepOptions {
+                events: Events::AtNextSync,
+                fallback_period: None,
+                drop_rate: desc.file.faults.drop_rate,
+                drop_seed: desc.file.faults.drop_seed,
+            };
+            let bus = Arc::new(SteppedBus::new(name, rig, opts, tap));
+            let pending = Arc::new(Mutex::new(VecDeque::new()));
+            let faults = {
+                let (bus, pending) = (bus.clone(), pending.clone());
+                BusFaults(Arc::new(move |frame| {
+                    let mut q = pending.lock().unwrap_or_else(|p| p.into_inner());
+                    // The frames already on the bus come first.
+                    while let Ok(Some(rx)) = bus.try_recv() {
+                        q.push_back(Pending::Frame(rx));
+                    }
+                    q.push_back(Pending::Error(
+                        frame,
+                        tether_drivers::Clock::now(&bus.clock()),
+                    ));
+                }))
+            };
+            let end = HostEnd::Stepped(SteppedEnd {
+                bus: bus.clone(),
+                pending,
+            });
+            (Sim::Stepped(bus), end, faults, seen)
+        }
         SimKind::RealTime { drop_rate } => {
-            let (stop, mut rx) = tokio::sync::watch::channel(false);
+            let vbus = VirtualBus::builder(name)
+                .queue_capacity(1 << 16)
+                .shared_clock(clock.clone())
+                .build();
+            let monitor = o.monitor.then(|| {
+                Monitor::Endpoint(vbus.endpoint_with(
+                    "monitor",
+                    EndpointConfig {
+                        queue_capacity: Some(1 << 22),
+                        ..EndpointConfig::default()
+                    },
+                ))
+            });
+            let host = vbus.endpoint("host");
             let endpoint = Lossy {
-                inner: endpoint,
+                inner: vbus.endpoint("sim"),
                 loss,
             };
-            let task = tokio::spawn(async move {
-                let mut rig = rig;
-                let mut opts = RunOptions::new(Mode::RealTime);
-                opts.drop_rate = drop_rate;
-                let (stats, r) =
-                    runner::run_with_stats(&mut rig, &endpoint, &mut opts, async move {
-                        let _ = rx.wait_for(|s| *s).await;
-                    })
-                    .await;
-                (rig, stats, r)
-            });
-            Sim::Runner { stop, task }
+            let mut opts = RunOptions::new(Mode::RealTime);
+            opts.drop_rate = drop_rate;
+            let sim = Sim::Runner(spawn_runner(rig, endpoint, opts));
+            let faults = BusFaults(Arc::new(move |frame| {
+                vbus.inject_error(frame);
+            }));
+            (sim, HostEnd::Virtual(host), faults, monitor)
         }
     }
 }
@@ -315,27 +513,25 @@ pub fn description(kind: RigKind, faults: &FaultPlan) -> SimRigConfig {
 /// Both rigs, their simulators, buses and the controller's model.
 pub struct Bench {
     /// The leader rig (Stewart platform).
-    pub leader: Cia402Rig<VirtualEndpoint>,
+    pub leader: Cia402Rig<HostEnd<LeaderPlant>>,
     /// The follower rig (PUMA 560).
-    pub follower: Cia402Rig<VirtualEndpoint>,
+    pub follower: Cia402Rig<HostEnd<FollowerPlant>>,
     /// The leader's simulator.
     pub lsim: Sim<LeaderPlant>,
     /// The follower's simulator.
     pub fsim: Sim<FollowerPlant>,
-    /// The leader's bus.
-    pub lbus: VirtualBus,
-    /// The follower's bus.
-    pub fbus: VirtualBus,
+    /// Error frames on the leader's bus.
+    pub lbus: BusFaults,
+    /// Error frames on the follower's bus.
+    pub fbus: BusFaults,
     /// Every frame of the leader bus since before boot (with [`Options::monitor`]).
-    pub lmon: Option<VirtualEndpoint>,
+    pub lmon: Option<Monitor>,
     /// The same for the follower bus.
-    pub fmon: Option<VirtualEndpoint>,
+    pub fmon: Option<Monitor>,
     /// The controller's model.
     pub model: TeleopModel,
     /// The run plan: 2 ms, 1.5 s phases, positions in the drives.
     pub plan: RunPlan,
-    /// The clock of buses and rigs (tokio's, paused in tests).
-    pub clock: SharedClock,
     /// Loss at the leader simulator's endpoint (real-time simulators only).
     pub lloss: Arc<LossControl>,
     /// Loss at the follower simulator's endpoint.
@@ -390,37 +586,17 @@ impl Bench {
             lcfg.heartbeat.drive_timeout_ms = t;
             fcfg.heartbeat.drive_timeout_ms = t;
         }
-        let clock: SharedClock = Arc::new(TokioClock::new());
-        let make = |name: &str| {
-            VirtualBus::builder(name)
-                .queue_capacity(1 << 16)
-                .shared_clock(clock.clone())
-                .build()
-        };
-        let (lbus, fbus) = (make("leader"), make("follower"));
-        let monitor = |bus: &VirtualBus| {
-            o.monitor.then(|| {
-                bus.endpoint_with(
-                    "monitor",
-                    EndpointConfig {
-                        queue_capacity: Some(1 << 22),
-                        ..EndpointConfig::default()
-                    },
-                )
-            })
-        };
-        let (lmon, fmon) = (monitor(&lbus), monitor(&fbus));
-        let (lhost, fhost) = (lbus.endpoint("host"), fbus.endpoint("host"));
+        // Real time: buses and rigs on tokio's clock; lock-step: each rig on its bus's.
+        let tokio_clock: SharedClock = Arc::new(TokioClock::new());
         let (lloss, floss) = (
             Arc::new(LossControl::default()),
             Arc::new(LossControl::default()),
         );
-        let lsim = spawn(lsim, lbus.endpoint("sim"), o.sim, lloss.clone());
-        let fsim = spawn(fsim, fbus.endpoint("sim"), o.sim, floss.clone());
-        let (l, f) = tokio::join!(
-            bring_up(lhost, lcfg, clock.clone()),
-            bring_up(fhost, fcfg, clock.clone())
-        );
+        let (lsim, lhost, lbus, lmon) = serve("leader", lsim, &ld, &o, &tokio_clock, lloss.clone());
+        let (fsim, fhost, fbus, fmon) =
+            serve("follower", fsim, &fd, &o, &tokio_clock, floss.clone());
+        let (lclock, fclock) = (lhost.clock(&tokio_clock), fhost.clock(&tokio_clock));
+        let (l, f) = tokio::join!(bring_up(lhost, lcfg, lclock), bring_up(fhost, fcfg, fclock));
         let mut leader = l.map_err(|e| ("leader", e))?;
         let mut follower = f.map_err(|e| ("follower", e))?;
         leader.set_lost_after_missing_cycles(o.lost_after_missing);
@@ -442,7 +618,6 @@ impl Bench {
                 enable_timeout_cycles: 500,
                 placement: LoopPlacement::Drive,
             },
-            clock,
             lloss,
             floss,
         })
@@ -451,6 +626,11 @@ impl Bench {
     /// Lose frames at both simulators' endpoints with probability `rate` from now on
     /// (real-time simulators only).
     pub fn set_loss(&self, rate: f64) {
+        assert!(
+            matches!(self.lsim, Sim::Runner(_)),
+            "endpoint loss is for real-time simulators; a stepped one loses frames by its \
+             sim file's drop_rate"
+        );
         self.lloss.set(rate);
         self.floss.set(rate);
     }
@@ -537,15 +717,20 @@ impl Observer for Watch<'_> {
 }
 
 /// Every frame a monitor saw: (time, COB-ID, data).
-pub fn frames(monitor: &VirtualEndpoint) -> Vec<(tether_hal::Instant, u16, Vec<u8>)> {
+pub fn frames(monitor: &Monitor) -> Vec<(tether_hal::Instant, u16, Vec<u8>)> {
     use tether_hal::can::{Frame as _, Id};
-    let mut out = Vec::new();
-    while let Ok(Some(rx)) = monitor.try_recv() {
-        if let Id::Standard(id) = rx.frame.id() {
-            out.push((rx.timestamp, id.as_raw(), rx.frame.data().to_vec()));
+    match monitor {
+        Monitor::Tap(seen) => tether_tests::sim::frames_seen(seen),
+        Monitor::Endpoint(ep) => {
+            let mut out = Vec::new();
+            while let Ok(Some(rx)) = ep.try_recv() {
+                if let Id::Standard(id) = rx.frame.id() {
+                    out.push((rx.timestamp, id.as_raw(), rx.frame.data().to_vec()));
+                }
+            }
+            out
         }
     }
-    out
 }
 
 /// Whether no axis of `g` is enabled.
