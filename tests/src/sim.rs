@@ -6,14 +6,11 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use tether_canopen::CanMsg;
 use tether_drivers::cia402::{AxisConfig, Pacing, RigBusConfig, SoftLimits};
-use tether_drivers::{
-    BusError, BusStats, CanAnyFrame, CanBus, Received, SharedClock, VirtualEndpoint,
-};
+use tether_drivers::{BusError, BusStats, CanAnyFrame, CanBus, Received, SharedClock};
 use tether_firmware_sim::drive::DriveParams;
 use tether_firmware_sim::sim::lockstep::{Events, LockStepOptions};
-use tether_firmware_sim::sim::rig::{AxisFaults, RigSettings, SimRig};
+use tether_firmware_sim::sim::rig::{RigSettings, SimRig};
 use tether_firmware_sim::sim::runner::{self, RunOptions, RunnerStats, SimError};
 use tether_firmware_sim::sim::stepped::{FrameTap, SteppedBus};
 use tether_hal::axis::{AxisKind, Mode};
@@ -219,100 +216,62 @@ where
     RunnerSim { stop, task }
 }
 
-/// A rig pumped in lock-step on its own OS thread, the way a simulator process (or
-/// `tether_firmware_sim::sim::inprocess`) runs: on SYNC it first sends what the drives
-/// queued at the SYNC (their TPDOs), then simulates the period and sends the rest, with
-/// seeded random pauses of up to `jitter` before each burst. A host that is lock-step
-/// deterministic sees the same thing however the threads interleave.
-pub struct ThreadedSim<P: Plant> {
-    stop: Arc<std::sync::atomic::AtomicBool>,
-    thread: Option<std::thread::JoinHandle<SimRig<P>>>,
+/// A simulator's endpoint that pauses a seeded random time of up to `max` before each
+/// frame it sends, as a simulator process the scheduler preempts. A host that is lock-step
+/// deterministic sees the same frames in the same cycles however long the pauses are.
+pub struct Jittery<B> {
+    inner: B,
+    max: Duration,
+    state: Mutex<u64>,
 }
 
-impl<P: Plant> ThreadedSim<P> {
-    /// Stop the pump and give the rig back.
-    pub fn stop(mut self) -> Option<SimRig<P>> {
-        self.stop.store(true, std::sync::atomic::Ordering::Release);
-        self.thread.take().and_then(|t| t.join().ok())
-    }
-}
-
-impl<P: Plant> Drop for ThreadedSim<P> {
-    fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+impl<B> Jittery<B> {
+    /// `inner`, pausing up to `max` before each send, the pauses drawn from `seed`.
+    pub fn new(inner: B, max: Duration, seed: u64) -> Self {
+        Jittery {
+            inner,
+            max,
+            state: Mutex::new(seed),
         }
     }
-}
 
-/// Boot `rig` and pump it from `endpoint` on a thread of its own. Each entry of `faults`
-/// (simulated time, axis, faults) is injected at the start of the period containing it.
-pub fn spawn_threaded<P>(
-    mut rig: SimRig<P>,
-    endpoint: VirtualEndpoint,
-    period: Duration,
-    jitter: Duration,
-    seed: u64,
-    mut faults: Vec<(Duration, usize, AxisFaults)>,
-) -> ThreadedSim<P>
-where
-    P: Plant + Send + 'static,
-{
-    use std::sync::atomic::{AtomicBool, Ordering};
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    let thread = std::thread::spawn(move || {
-        let mut state = seed;
-        let mut pause = move || {
+    fn pause(&self) {
+        let frac = {
+            let mut state = self.state.lock().unwrap_or_else(|p| p.into_inner());
             // SplitMix64: a reproducible schedule of pauses per seed.
-            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = state;
+            *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = *state;
             z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
             z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            let frac = ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64;
-            std::thread::sleep(jitter.mul_f64(frac));
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
         };
-        let send_all = |r: &mut SimRig<P>| {
-            while let Some(f) = r.poll_transmit::<CanAnyFrame>() {
-                let _ = endpoint.send_now(&f);
-            }
-        };
-        rig.boot();
-        send_all(&mut rig);
-        while !flag.load(Ordering::Acquire) {
-            let rx = match endpoint.try_recv() {
-                Ok(Some(rx)) => rx,
-                Ok(None) => {
-                    std::thread::sleep(Duration::from_micros(20));
-                    continue;
-                }
-                Err(_) => continue,
-            };
-            let Some(m) = CanMsg::from_frame(&rx.frame) else {
-                continue;
-            };
-            rig.handle_frame(&m);
-            if m.id() == tether_canopen::cob::SYNC {
-                pause();
-                send_all(&mut rig);
-                let t = rig.time() + period;
-                faults.retain(|&(at, axis, f)| {
-                    let due = tether_hal::Instant::ZERO + at < t;
-                    if due {
-                        rig.set_faults(axis, f);
-                    }
-                    !due
-                });
-                rig.advance_to(t);
-                pause();
-            }
-            send_all(&mut rig);
-        }
-        rig
-    });
-    ThreadedSim {
-        stop,
-        thread: Some(thread),
+        // The simulator's own thread: blocking it is the point.
+        std::thread::sleep(self.max.mul_f64(frac));
+    }
+}
+
+impl<B: CanBus> CanBus for Jittery<B> {
+    async fn send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
+        self.pause();
+        self.inner.send(frame).await
+    }
+    fn try_send(&self, frame: &CanAnyFrame) -> Result<(), BusError> {
+        self.pause();
+        self.inner.try_send(frame)
+    }
+    fn recv(&self) -> impl Future<Output = Result<Received, BusError>> + Send {
+        self.inner.recv()
+    }
+    fn try_recv(&self) -> Result<Option<Received>, BusError> {
+        self.inner.try_recv()
+    }
+    fn stats(&self) -> BusStats {
+        self.inner.stats()
+    }
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+    fn supports_fd(&self) -> bool {
+        self.inner.supports_fd()
     }
 }

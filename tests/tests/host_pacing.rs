@@ -8,13 +8,17 @@ use std::time::Duration;
 
 use tether_drivers::cia402::{bring_up, Pacing, RigBusConfig, RigError};
 use tether_drivers::{TokioClock, VirtualBus, VirtualEndpoint};
-use tether_firmware_sim::sim::rig::AxisFaults;
+use tether_firmware_sim::sim::config::{BuiltRig, FaultPlan, RigKind, SimRigConfig, TimedNode};
+use tether_firmware_sim::sim::inprocess;
+use tether_firmware_sim::sim::lockstep::Events;
+use tether_firmware_sim::sim::rig::SimRig;
 use tether_firmware_sim::sim::runner::{Mode, RunOptions};
 use tether_firmware_sim::sim::stepped::SimFailure;
 use tether_hal::axis::{Command, Encoder, Error, ErrorKind, MotorDrive};
 use tether_hal::cycle::ControlCycle;
+use tether_models::stewart::LeaderPlant;
 use tether_tests::sim::{
-    leader_config, leader_sim, spawn_runner, spawn_threaded, stepped_clock, stepped_with,
+    leader_config, leader_sim, spawn_runner, stepped_clock, stepped_with, Jittery,
 };
 
 #[tokio::test(start_paused = true)]
@@ -98,23 +102,33 @@ async fn lockstep_run(
     seen
 }
 
-/// Over-currents on the six axes at times spread over the run: each fault appears inside
-/// a simulated period, in the simulator's second burst, and changes what the host sends
-/// (the controlword falls back to disable voltage).
-fn faults() -> Vec<(Duration, usize, AxisFaults)> {
-    let over = AxisFaults {
-        current_offset_a: 6.0,
-        ..Default::default()
-    };
+/// The committed leader with over-currents on the six axes at times spread over the run:
+/// each fault appears inside a simulated period, goes out after the SYNC's answer (the
+/// simulator's second burst), and changes what the host sends (the controlword falls back
+/// to disable voltage).
+fn leader_with_faults() -> SimRig<LeaderPlant> {
+    let mut desc = SimRigConfig::builtin(RigKind::Leader).expect("committed description");
     // Bring-up and the enable walk take about 20 cycles of simulated time (40 ms).
-    (0..6)
-        .map(|i| (Duration::from_millis(100 + 61 * i as u64), i, over))
-        .collect()
+    let plan = FaultPlan {
+        over_current: (0..6u8)
+            .map(|i| TimedNode {
+                node: i + 1,
+                at_s: 0.100 + 0.061 * f64::from(i),
+            })
+            .collect(),
+        ..FaultPlan::default()
+    };
+    desc.add_faults(&plan).expect("valid faults");
+    match desc.build().expect("the leader builds") {
+        BuiltRig::Leader(rig) => rig,
+        BuiltRig::Follower(_) => panic!("the leader description builds a leader"),
+    }
 }
 
-/// Lock-step on two threads, as against a simulator process: the simulator sends its
-/// frames in two bursts with random pauses, the host runs on a multi-threaded runtime in
-/// wall-clock time. The host still sees the same frames in the same cycles, run after run.
+/// Lock-step on two threads, as against a simulator process: tether-sim's runner on a
+/// thread of its own sends each SYNC's answer, then what the physics queued, each frame
+/// after a random pause; the host runs on a multi-threaded runtime in wall-clock time.
+/// The host still sees the same frames in the same cycles, run after run.
 #[test]
 fn lock_step_runs_are_repeatable_across_threads() {
     let run = |seed| {
@@ -125,23 +139,19 @@ fn lock_step_runs_are_repeatable_across_threads() {
             .unwrap();
         rt.block_on(async {
             let bus = VirtualBus::new("leader");
-            let sim_rig = leader_sim();
+            let sim_rig = leader_with_faults();
             let mut config = leader_config(sim_rig.plant());
             // Wall-clock wait for a cycle's TPDOs: a simulator thread preempted for longer
             // than the default 20 ms on a loaded machine would cut a cycle short.
             config.cycle.lockstep_settle_us = 1_000_000;
             // The host listens before the drives boot, so it sees every frame in every run.
             let host = bus.endpoint("host");
-            let sim = spawn_threaded(
-                sim_rig,
-                bus.endpoint("sim"),
-                Duration::from_millis(2),
-                Duration::from_micros(300),
-                seed,
-                faults(),
-            );
+            let endpoint = Jittery::new(bus.endpoint("sim"), Duration::from_micros(100), seed);
+            let mut opts = RunOptions::new(Mode::LockStep);
+            opts.lock_step_events = Events::AtOnce;
+            let sim = inprocess::spawn(sim_rig, endpoint, opts).expect("simulator thread");
             let seen = lockstep_run(host, config).await;
-            drop(sim);
+            sim.stop().expect("the runner ran cleanly");
             seen
         })
     };

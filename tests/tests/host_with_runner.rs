@@ -1,6 +1,8 @@
-//! The CiA 402 driver against the simulator as `tether demo` runs it: the committed leader
-//! description on `tether_firmware_sim::sim::inprocess` (its own thread, the lock-step
-//! runner), the host on a multi-threaded runtime in wall-clock time.
+//! The CiA 402 driver against tether-sim's lock-step runner as a simulator process serves
+//! it: the committed leader description on `tether_firmware_sim::sim::inprocess` (its own
+//! thread, the runner over the virtual bus), the host on a multi-threaded runtime in
+//! wall-clock time. The hand-offs between threads are the point: `tether demo` and the
+//! other host tests step their simulators on the host's thread (`sim::stepped`).
 
 use std::f64::consts::TAU;
 use std::sync::Arc;

@@ -1,5 +1,7 @@
 //! The tools against the leader rig of `tether-sim`, in-process and in real time (the same
-//! drive firmware a vcan test talks to across processes).
+//! drive firmware a vcan test talks to across processes). Real time, not the lock-step
+//! stepper: the tools send no SYNC (a jog runs for a wall-clock time, profile velocity
+//! moves the drive between SDO reads), and a lock-step simulator's time moves only on SYNC.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;

@@ -1,5 +1,8 @@
-//! The embedded default: a simulated rig on an in-process bus endpoint, on a thread of its
-//! own, for `tether demo` and tests.
+//! A simulated rig served by tether-sim's runner on a thread of its own, over an
+//! in-process bus endpoint: in real time (`tether scan`/`sdo`/`drive` against the
+//! simulator, in the CLI's tests), or in lock-step across threads, as against a simulator
+//! process. In-process lock-step runs that need no thread (`tether demo`, the host tests)
+//! step the rig themselves: [`super::stepped`].
 //!
 //! ```no_run
 //! use tether_drivers::VirtualBus;
@@ -20,12 +23,13 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! - [`spawn`] takes the rig (not yet booted: the runner boots it) and the endpoint, both
+//! - [`spawn`] takes the rig (not yet booted: the runner boots it) and the endpoint (any
+//!   [`CanBus`](tether_drivers::CanBus): a wrapper that delays or loses frames too), both
 //!   by value. The endpoint exists before the thread starts, so frames the host sends
 //!   right after `spawn` are queued, not lost.
 //! - The thread runs a current-thread tokio runtime with [`runner::run`] on it, in the
-//!   mode of the given [`RunOptions`] (lock-step for the demo: deterministic, as fast as
-//!   the machine allows; real time works too).
+//!   mode of the given [`RunOptions`] (real time, or lock-step: deterministic, as fast as
+//!   the machine allows).
 //! - [`SimHandle::stop`] asks the runner to stop, joins the thread and returns the
 //!   [`SimReport`]; [`SimHandle::stop_with_rig`] also hands the rig back (its plant, its
 //!   drives). A run that ended by itself (bus failure, no SYNC period) reports its
@@ -35,7 +39,7 @@
 
 use std::thread::JoinHandle;
 
-use tether_drivers::VirtualEndpoint;
+use tether_drivers::CanBus;
 use tether_models::plant::Plant;
 use tokio::sync::oneshot;
 
@@ -59,12 +63,11 @@ impl<P: Plant + Send + 'static> std::fmt::Debug for SimHandle<P> {
 }
 
 /// Start `rig` on `endpoint` on a new thread (named `tether-sim-<bus name>`).
-pub fn spawn<P: Plant + Send + 'static>(
+pub fn spawn<P: Plant + Send + 'static, B: CanBus + 'static>(
     mut rig: SimRig<P>,
-    endpoint: VirtualEndpoint,
+    endpoint: B,
     mut options: RunOptions,
 ) -> Result<SimHandle<P>, SimError> {
-    use tether_drivers::CanBus;
     let (tx, rx) = oneshot::channel::<()>();
     let name = format!("tether-sim-{}", endpoint.name());
     let thread = std::thread::Builder::new()
