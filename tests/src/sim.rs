@@ -216,8 +216,8 @@ where
     RunnerSim { stop, task }
 }
 
-/// A simulator's endpoint that pauses a seeded random time of up to `max` before each
-/// frame it sends, as a simulator process the scheduler preempts. A host that is lock-step
+/// A simulator's endpoint that pauses before about one frame in four it sends, a seeded
+/// random time of up to `max`, as a simulator process the scheduler preempts. A host that is lock-step
 /// deterministic sees the same frames in the same cycles however long the pauses are.
 pub struct Jittery<B> {
     inner: B,
@@ -226,7 +226,7 @@ pub struct Jittery<B> {
 }
 
 impl<B> Jittery<B> {
-    /// `inner`, pausing up to `max` before each send, the pauses drawn from `seed`.
+    /// `inner`, pausing up to `max` before some sends, the pauses drawn from `seed`.
     pub fn new(inner: B, max: Duration, seed: u64) -> Self {
         Jittery {
             inner,
@@ -245,8 +245,11 @@ impl<B> Jittery<B> {
             z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
             ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
         };
-        // The simulator's own thread: blocking it is the point.
-        std::thread::sleep(self.max.mul_f64(frac));
+        // Few but long pauses: a sleep costs tens of µs however short it is asked to be.
+        if frac < 0.25 {
+            // The simulator's own thread: blocking it is the point.
+            std::thread::sleep(self.max.mul_f64(frac * 4.0));
+        }
     }
 }
 

@@ -126,8 +126,8 @@ fn leader_with_faults() -> SimRig<LeaderPlant> {
 }
 
 /// Lock-step on two threads, as against a simulator process: tether-sim's runner on a
-/// thread of its own sends each SYNC's answer, then what the physics queued, each frame
-/// after a random pause; the host runs on a multi-threaded runtime in wall-clock time.
+/// thread of its own sends each SYNC's answer, then what the physics queued, with random
+/// pauses between frames; the host runs on a multi-threaded runtime in wall-clock time.
 /// The host still sees the same frames in the same cycles, run after run.
 #[test]
 fn lock_step_runs_are_repeatable_across_threads() {
@@ -146,7 +146,7 @@ fn lock_step_runs_are_repeatable_across_threads() {
             config.cycle.lockstep_settle_us = 1_000_000;
             // The host listens before the drives boot, so it sees every frame in every run.
             let host = bus.endpoint("host");
-            let endpoint = Jittery::new(bus.endpoint("sim"), Duration::from_micros(100), seed);
+            let endpoint = Jittery::new(bus.endpoint("sim"), Duration::from_micros(300), seed);
             let mut opts = RunOptions::new(Mode::LockStep);
             opts.lock_step_events = Events::AtOnce;
             let sim = inprocess::spawn(sim_rig, endpoint, opts).expect("simulator thread");
