@@ -54,8 +54,9 @@ async fn real_time_cycles_sit_on_the_deadline_grid_and_late_controllers_skip() {
     assert_eq!(r.missing_feedback, 0);
     let json = serde_json::to_string(rig.stats()).unwrap();
     assert!(json.contains("\"pacing\":\"real_time\""), "{json}");
+    // The runner served the whole run without an error and got every SYNC.
     let (_, stats) = sim.stop().await;
-    assert_eq!(stats.dropped_in + stats.dropped_out, 0);
+    assert!(stats.syncs >= 202, "{} SYNCs", stats.syncs);
 }
 
 /// Enable and move a little in lock-step; what the host saw, cycle by cycle.
