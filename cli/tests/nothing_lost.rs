@@ -198,3 +198,37 @@ fn a_panicking_simulator_is_exit_1_with_outputs_flushed() {
     assert!(stop["quick_stopped_after"].as_u64().is_some(), "{sum}");
     outputs_are_complete(&s.out, &sum);
 }
+
+#[test]
+fn frame_loss_in_process_retries_bring_up_and_stops_at_the_first_lost_sync() {
+    // 1 % of the leader's frames lost each way from boot on. Bring-up must retry its SDO
+    // transfers (on the stepped bus a lost answer leaves the bus settled at once, and that
+    // wait counts as the time-out having passed: it once spun for ever instead). The
+    // figures are those of tether-sim across processes with the same seed and rate
+    // (docs/fault-matrix.md): the stepper and the runner drop the same frames.
+    let s = Setup::new(|c| c.to_string())
+        .with_leader_sim(|t| t.replace("[faults]", "[faults]\ndrop_rate = 0.01"));
+    let started = Instant::now();
+    let out = run_tether(&s.demo_args());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        started.elapsed() < Duration::from_secs(60),
+        "no wait is waited out"
+    );
+    assert!(
+        err.contains("no drive answered SYNC 106 and none will"),
+        "{err}"
+    );
+    let sum = summary(&s.out);
+    assert_eq!(sum["outcome"], "stopped", "{sum}");
+    assert_eq!(sum["host"][0]["sdo_retries"], 4, "{sum}");
+    assert_eq!(sum["host"][1]["sdo_retries"], 0, "{sum}");
+    assert_eq!(sum["simulators"][0]["dropped_in"], 10, "{sum}");
+    assert_eq!(sum["simulators"][0]["dropped_out"], 19, "{sum}");
+    assert!(
+        sum["safe_stop"]["at_rest_after"].as_u64().is_some(),
+        "{sum}"
+    );
+    outputs_are_complete(&s.out, &sum);
+}

@@ -155,11 +155,8 @@ pub enum RigError {
         /// The transport's error.
         source: BusError,
     },
-    /// Lock-step: nothing came back within the watchdog.
-    #[error(
-        "rig bus `{bus}`: no drive answered SYNC {cycle} within the {waited_ms} ms lock-step \
-         watchdog; is the simulator for this bus running?"
-    )]
+    /// Lock-step: nothing came back within the watchdog, or from a settled in-process bus.
+    #[error("rig bus `{bus}`: no drive answered SYNC {cycle} {}", stalled_why(*.settled, *.waited_ms))]
     Stalled {
         /// The bus.
         bus: String,
@@ -167,6 +164,8 @@ pub enum RigError {
         cycle: u64,
         /// How long it waited, ms.
         waited_ms: u64,
+        /// The bus was settled ([`crate::CanBus::settled`]): nothing more could come.
+        settled: bool,
     },
     /// An axis refused a command.
     #[error(transparent)]
@@ -418,5 +417,17 @@ fn at(node: &Option<u8>) -> String {
     match node {
         Some(n) => format!("node {n}"),
         None => "the configuration".into(),
+    }
+}
+
+fn stalled_why(settled: bool, waited_ms: u64) -> String {
+    if settled {
+        "and none will: the in-process simulator answered everything it was sent (a lost \
+         SYNC or lost answers stop lock-step time, or the simulator stopped)"
+            .into()
+    } else {
+        format!(
+            "within the {waited_ms} ms lock-step watchdog; is the simulator for this bus running?"
+        )
     }
 }

@@ -48,6 +48,8 @@ pub struct Cia402Rig<B: CanBus> {
     stats: TimingStats,
     /// [`Self::flush`]'s batch, kept for its capacity.
     outgoing: Vec<CanAnyFrame>,
+    /// The latest deadline a wait on a settled bus skipped to ([`Self::wait_clock`]).
+    waited_to: Option<TokioInstant>,
 }
 
 impl<B: CanBus> Cia402Rig<B> {
@@ -77,6 +79,7 @@ impl<B: CanBus> Cia402Rig<B> {
             last_feedback_in: None,
             outgoing: Vec::new(),
             stats,
+            waited_to: None,
         }
     }
 
@@ -141,6 +144,14 @@ impl<B: CanBus> Cia402Rig<B> {
 
     fn period(&self) -> Duration {
         self.core.config().cycle_period()
+    }
+
+    /// The clock bring-up's time-outs are measured on: tokio's, moved forward to every
+    /// deadline a wait on a settled bus ended at early (nothing could have come before it,
+    /// so the time-out has in effect passed: a retry is due, not another wait).
+    pub(crate) fn wait_clock(&self) -> TokioInstant {
+        let now = TokioInstant::now();
+        self.waited_to.map_or(now, |w| w.max(now))
     }
 
     /// Protocol time now: virtual in lock-step, the clock in real time.
@@ -230,6 +241,8 @@ impl<B: CanBus> Cia402Rig<B> {
         loop {
             if self.bus.settled() {
                 // An in-memory lock-step peer said all it will say: waiting longer is idle.
+                // The wait ends at once, as if `until` had come ([`Self::wait_clock`]).
+                self.waited_to = Some(self.waited_to.map_or(until, |w| w.max(until)));
                 return Ok(Wake::Timeout);
             }
             let r = tokio::select! {
@@ -421,6 +434,7 @@ impl<B: CanBus> Cia402Rig<B> {
                         bus: self.name().to_string(),
                         cycle: self.core.next_cycle_index(),
                         waited_ms: start.elapsed().as_millis() as u64,
+                        settled: self.bus.settled(),
                     })
                 }
             }

@@ -91,7 +91,7 @@ impl<B: CanBus> Session<'_, B> {
                 let ticket = self.start_op(i, step, op)?;
                 inflight[i] = Some(InFlight {
                     ticket,
-                    deadline: TokioInstant::now() + timeout,
+                    deadline: self.rig.wait_clock() + timeout,
                     op,
                     retries: 0,
                 });
@@ -121,7 +121,7 @@ impl<B: CanBus> Session<'_, B> {
                             return Err(self.sdo_error(i, step, f.op.addr(), failure, f.retries));
                         }
                     },
-                    None if !got && TokioInstant::now() >= f.deadline => true,
+                    None if !got && self.rig.wait_clock() >= f.deadline => true,
                     None => continue,
                 };
                 if f.retries >= max_retries {
@@ -151,7 +151,7 @@ impl<B: CanBus> Session<'_, B> {
                 let ticket = self.start_op(i, step, f.op)?;
                 inflight[i] = Some(InFlight {
                     ticket,
-                    deadline: TokioInstant::now() + timeout,
+                    deadline: self.rig.wait_clock() + timeout,
                     retries: f.retries + 1,
                     ..f
                 });
