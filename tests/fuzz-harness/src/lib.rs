@@ -197,14 +197,12 @@ pub fn check_sdo_response(d: &[u8; 8], r: &CanMsg, server_tx: u16) -> Result<(),
         return Err(format!("ccs {ccs} answered with scs {scs}, want {want}"));
     }
     match ccs {
-        0
-            if (p[0] != (0x20 | (d[0] & 0x10)) || p[1..] != [0; 7]) => {
-                return Err(format!("bad download segment response {p:02X?}"));
-            }
-        1
-            if (p[0] != 0x60 || !mux_same || p[4..] != [0; 4]) => {
-                return Err(format!("bad initiate download response {p:02X?}"));
-            }
+        0 if (p[0] != (0x20 | (d[0] & 0x10)) || p[1..] != [0; 7]) => {
+            return Err(format!("bad download segment response {p:02X?}"));
+        }
+        1 if (p[0] != 0x60 || !mux_same || p[4..] != [0; 4]) => {
+            return Err(format!("bad initiate download response {p:02X?}"));
+        }
         2 => {
             if !mux_same || p[0] & 0x01 == 0 {
                 return Err(format!("bad initiate upload response {p:02X?}"));
@@ -216,10 +214,9 @@ pub fn check_sdo_response(d: &[u8; 8], r: &CanMsg, server_tx: u16) -> Result<(),
                 }
             }
         }
-        3
-            if p[0] & 0x10 != d[0] & 0x10 => {
-                return Err("upload segment toggle differs from the request's".into());
-            }
+        3 if p[0] & 0x10 != d[0] & 0x10 => {
+            return Err("upload segment toggle differs from the request's".into());
+        }
         _ => {}
     }
     Ok(())

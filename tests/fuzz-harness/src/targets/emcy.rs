@@ -76,8 +76,8 @@ pub fn run(data: &[u8]) {
             }
         } else {
             now += Duration::from_micros(u64::from(
-                    u32::from_le_bytes([d[0], d[1], d[2], d[3]]) % 10_000_000,
-                ));
+                u32::from_le_bytes([d[0], d[1], d[2], d[3]]) % 10_000_000,
+            ));
             if op & 2 != 0 {
                 p.clear();
                 pushed.clear();

@@ -88,7 +88,8 @@ pub fn run(data: &[u8]) {
                 }
             }
             3 => {
-                now += Duration::from_nanos(u64::from(u32::from_le_bytes([d[0], d[1], d[2], d[3]])));
+                now +=
+                    Duration::from_nanos(u64::from(u32::from_le_bytes([d[0], d[1], d[2], d[3]])));
                 hb.handle_timeout(now);
                 while let Some(e) = hb.poll_event() {
                     let HeartbeatEvent::HeartbeatLost { node } = e else {
