@@ -52,10 +52,11 @@ enum Command {
         /// on at the next period) or `stop` (a fault stop). Lock-step never overruns.
         #[arg(long, default_value = "skip")]
         overrun: tether_host::run::OverrunPolicy,
-        /// Run the follower's physics on a thread of its own, from each SYNC's answer until
-        /// its next frame (blocking hand-offs; the outputs are the same bit for bit).
-        #[arg(long)]
-        physics_thread: bool,
+        /// The follower's physics on a thread of its own, from each SYNC's answer until its
+        /// next frame (blocking hand-offs): `auto` (with two or more CPUs, while it pays),
+        /// `on` or `off`. The outputs are the same bit for bit either way.
+        #[arg(long, value_enum, default_value = "auto")]
+        physics_thread: rigs::PhysicsThread,
         /// Test hook: panic a simulator, `leader-sim@SECONDS` or `follower-sim@SECONDS` of
         /// simulated time, to check that every output survives.
         #[arg(long, hide = true)]
@@ -253,7 +254,7 @@ async fn dispatch(command: Command) -> Result<(), Failure> {
                 progress: !quiet,
                 overrun,
                 inject_panic: None,
-                physics_thread: false,
+                physics_thread: rigs::PhysicsThread::Off,
             };
             return rigs::run(&config, out, o, stop.clone()).await;
         }

@@ -142,6 +142,10 @@ pub struct Speed {
     pub wall_s: f64,
     /// `simulated_s / wall_s`.
     pub real_time_factor: f64,
+    /// SYNC periods of the follower's physics run on its thread (`--physics-thread`).
+    pub follower_physics_periods_on_thread: u64,
+    /// SYNC periods of the follower's physics run on the host's thread.
+    pub follower_physics_periods_here: u64,
 }
 
 impl Summary {

@@ -23,7 +23,7 @@ use crate::experiment::{self, Execution, ExperimentReport, FileRecord};
 use crate::outcome::{conclude, report_outcome, HostSummary, Speed};
 use crate::workers::{lock_step_options, sim_outcome, BusLog, PanicAt, SimFigures};
 use crate::Failure;
-use tether_firmware_sim::sim::stepped::SteppedBus;
+use tether_firmware_sim::sim::stepped::{HandoffPolicy, SteppedBus};
 
 /// Both rigs' descriptions, loaded and checked.
 #[derive(Clone)]
@@ -326,8 +326,33 @@ pub struct Options {
     pub overrun: OverrunPolicy,
     /// Panic a simulator (a test of the exit paths; `demo` only).
     pub inject_panic: Option<PanicAt>,
-    /// The follower's physics on a thread of its own (`demo` only).
-    pub physics_thread: bool,
+    /// Whether the follower's physics gets a thread of its own (`demo` only).
+    pub physics_thread: PhysicsThread,
+}
+
+/// `tether demo --physics-thread`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PhysicsThread {
+    /// With two or more CPUs, and then only while it pays: the host's waits for it are
+    /// measured, and when other processes hold the cores the physics runs on the host's
+    /// thread again for a while.
+    Auto,
+    /// Every SYNC period.
+    On,
+    /// Never: everything on one thread.
+    Off,
+}
+
+impl PhysicsThread {
+    /// The stepper's policy, or none (one thread).
+    fn policy(self) -> Option<HandoffPolicy> {
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        match self {
+            PhysicsThread::Auto if cpus >= 2 => Some(HandoffPolicy::Adaptive),
+            PhysicsThread::Auto | PhysicsThread::Off => None,
+            PhysicsThread::On => Some(HandoffPolicy::Always),
+        }
+    }
 }
 
 impl Options {
@@ -446,11 +471,11 @@ pub async fn demo(
         lock_step_options(&rigs.follower_sim.file.faults),
         Some(flog.tap()),
     );
-    let fbus = if o.physics_thread {
-        fbus.with_physics_thread("follower-physics")
-            .map_err(|e| Failure::Run(anyhow!("{e}")))?
-    } else {
-        fbus
+    let fbus = match o.physics_thread.policy() {
+        Some(policy) => fbus
+            .with_physics_thread("follower-physics", policy)
+            .map_err(|e| Failure::Run(anyhow!("cannot start the physics thread: {e}")))?,
+        None => fbus,
     };
     let panic_at = |leader: bool| {
         o.inject_panic
@@ -507,10 +532,13 @@ pub async fn demo(
     let (mut summary, report) = conclude(host, errors);
     summary.simulators = sims;
     summary.bus_logs = logs;
+    let (on_thread, here) = fbus.physics_split();
     summary.speed = Some(Speed {
         simulated_s,
         wall_s,
         real_time_factor: simulated_s / wall_s.max(1e-9),
+        follower_physics_periods_on_thread: on_thread,
+        follower_physics_periods_here: here,
     });
     if let Some(report) = report {
         let bus_fig = |name: &str, s: tether_drivers::BusStats, log: RecordStats| BusFigures {
@@ -535,8 +563,15 @@ pub async fn demo(
         experiment::write_metrics(&out.join("timing.json"), &metrics.experiment.timing)
             .map_err(Failure::Run)?;
         print_summary(&metrics.experiment, &metrics.simulators, &out);
+        let threads = match (on_thread, here) {
+            (0, _) => "one thread".to_string(),
+            (t, 0) => format!("the follower's physics on a thread of its own ({t} periods)"),
+            (t, h) => format!(
+                "the follower's physics on a thread of its own for {t} periods, here for {h}"
+            ),
+        };
         println!(
-            "simulated {simulated_s:.1} s in {wall_s:.2} s wall: {:.1}x real time, one thread (summary.json `speed`)",
+            "simulated {simulated_s:.1} s in {wall_s:.2} s wall: {:.1}x real time, {threads} (summary.json `speed`)",
             simulated_s / wall_s.max(1e-9)
         );
     }

@@ -36,10 +36,10 @@ fn demo_tracks_within_five_percent_and_is_deterministic() {
     }
     std::fs::write(a.path().join("notes.txt"), "mine").unwrap();
     // Two runs, each a process of its own, the second with the follower's physics on a
-    // thread of its own: nothing may depend on the wall clock, the scheduler, the thread
+    // thread of its own every period: nothing may depend on the wall clock, the scheduler, the thread
     // that ran the physics or the folder.
-    let ma = demo(a.path(), &[]);
-    let mb = demo(b.path(), &["--physics-thread"]);
+    let ma = demo(a.path(), &["--physics-thread", "off"]);
+    let mb = demo(b.path(), &["--physics-thread", "on"]);
     assert_eq!(ma, mb, "two lock-step runs must give the same metrics.json");
     // The telemetry and the bus logs are identical too, byte for byte: the physics is
     // repeatable, and so is every frame, its time stamp and its place on the bus.
@@ -50,7 +50,7 @@ fn demo_tracks_within_five_percent_and_is_deterministic() {
     ] {
         let same =
             std::fs::read(a.path().join(f)).unwrap() == std::fs::read(b.path().join(f)).unwrap();
-        assert!(same, "{f} differs with and without --physics-thread");
+        assert!(same, "{f} differs between --physics-thread off and on");
     }
     assert!(
         a.path().join("timing.json").exists(),

@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
 # The `tether demo` speed benchmark: N runs per side (default 6), quiet and with two
 # busy-loop processes beside it, the sides interleaved so that the ratios survive a noisy
-# machine: this tree's release binary on one thread (`current`), the same with
-# `--physics-thread` (`thread`), and a baseline binary if one is given (another build,
-# e.g. the commit the work started from, run with its defaults). Prints each side's wall
+# machine: this tree's release binary on one thread (`off`: `--physics-thread off`), with
+# the follower's physics on a thread of its own every period (`on`), with the default
+# (`auto`: that thread while it pays), and a baseline binary if one is given (another
+# build, e.g. the commit the work started from, run with its defaults). Prints each side's wall
 # times (sorted), medians, real-time factors, and each side's loaded/quiet ratio.
 # Usage: tools/bench/demo.sh [N] [BASELINE_BINARY]   (from the repository root; builds release)
 #        TETHER_BENCH_BIN=path/to/tether tools/bench/demo.sh ...   (measure that binary, no build)
+#        TETHER_BENCH_BASELINE_CONFIG=FILE: the baseline's run configuration (default
+#        config/demo.toml; an older binary may need the rig files of its own tree)
 set -euo pipefail
 n=${1:-6}
 baseline=${2:-}
@@ -28,11 +31,15 @@ start_busy() { # two processes that keep a core each busy
 }
 run() { # $1: binary, then its extra arguments → "wall_s simulated_s" of one demo
   rm -rf "$out/run"
-  "$1" demo --quiet "${@:2}" --out "$out/run" >/dev/null 2>&1
+  if ! "$1" demo --quiet "${@:2}" --out "$out/run" >"$out/log" 2>&1; then
+    echo "demo.sh: $* failed:" >&2
+    tail -5 "$out/log" >&2
+    kill $$
+  fi
   python3 -c 'import json,sys; s=json.load(open(sys.argv[1]))["speed"]; print(s["wall_s"], s["simulated_s"])' \
     "$out/run/summary.json"
 }
-sides=(current thread)
+sides=(off on auto)
 [ -n "$baseline" ] && sides+=(baseline)
 declare -A walls
 sim=0
@@ -41,9 +48,8 @@ for load in quiet loaded; do
   for i in $(seq "$n"); do
     for side in "${sides[@]}"; do
       case $side in
-        current) read -r w sim < <(run "$current") ;;
-        thread) read -r w sim < <(run "$current" --physics-thread) ;;
-        baseline) read -r w sim < <(run "$baseline") ;;
+        off | on | auto) read -r w sim < <(run "$current" --physics-thread "$side") ;;
+        baseline) read -r w sim < <(run "$baseline" --config "${TETHER_BENCH_BASELINE_CONFIG:-config/demo.toml}") ;;
       esac
       walls[$side.$load]+="$w "
     done
@@ -70,9 +76,9 @@ for k in range(0, len(rest), 3):
         medians[(side, load)] = m
         print(f"{side:>8} {load:>6}: wall s {' '.join(f'{x:.3f}' for x in xs)}  median {m:.3f} = {sim / m:.1f}x real time")
     print(f"{side:>8} loaded/quiet speed: {medians[(side, 'quiet')] / medians[(side, 'loaded')]:.2f}")
-for other in ("thread", "baseline"):
+for other in ("off", "on", "baseline"):
     if (other, "quiet") in medians:
         for load in ("quiet", "loaded"):
-            r = medians[(other, load)] / medians[("current", load)]
-            print(f"current / {other} speed, {load}: {r:.2f}x")
+            r = medians[(other, load)] / medians[("auto", load)]
+            print(f"auto / {other} speed, {load}: {r:.2f}x")
 PY

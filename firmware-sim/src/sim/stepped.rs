@@ -66,6 +66,8 @@ struct Inner<P: Plant> {
     physics: Option<PhysicsThread<P>>,
     /// The rig is on the physics thread.
     away: bool,
+    /// When to use the physics thread.
+    handoff: Handoff,
     lockstep: LockStep,
     failure: Option<SimFailure>,
     to_sim: VecDeque<CanAnyFrame>,
@@ -102,6 +104,7 @@ impl<P: Plant> SteppedBus<P> {
             rig: None,
             physics: None,
             away: false,
+            handoff: Handoff::new(HandoffPolicy::Always),
             failure: None,
             to_sim: VecDeque::new(),
             to_host: VecDeque::new(),
@@ -153,14 +156,24 @@ impl<P: Plant> SteppedBus<P> {
 
     /// Run the rig's physics on a thread of its own (called `name`), from each SYNC's
     /// answer until the rig gets its next frame, while the host goes on: the hand-off
-    /// blocks (no spinning). The frames are the same either way.
-    pub fn with_physics_thread(self, name: &str) -> std::io::Result<Self>
+    /// blocks (no spinning). `policy` says when ([`HandoffPolicy`]). The frames are the
+    /// same either way.
+    pub fn with_physics_thread(self, name: &str, policy: HandoffPolicy) -> std::io::Result<Self>
     where
         P: Send + 'static,
     {
         let t = PhysicsThread::start(name)?;
-        self.lock().physics = Some(t);
+        let mut g = self.lock();
+        g.physics = Some(t);
+        g.handoff = Handoff::new(policy);
+        drop(g);
         Ok(self)
+    }
+
+    /// How many SYNC periods of physics ran on the physics thread, and how many here.
+    pub fn physics_split(&self) -> (u64, u64) {
+        let g = self.lock();
+        (g.handoff.offloaded, g.handoff.inline)
     }
 
     /// Whether the simulator is still answering.
@@ -232,7 +245,8 @@ impl<P: Plant> SteppedBus<P> {
             let Some(rig) = g.rig.as_deref_mut() else {
                 continue;
             };
-            let (lockstep, panic_at, inline) = (&mut g.lockstep, g.panic_at, g.physics.is_none());
+            let inline = g.physics.is_none() || !g.handoff.offload_next();
+            let (lockstep, panic_at, handoff) = (&mut g.lockstep, g.panic_at, &mut g.handoff);
             let step = std::panic::catch_unwind(AssertUnwindSafe(|| {
                 if panic_at.is_some_and(|t| rig.time() >= t) {
                     panic!(
@@ -243,8 +257,10 @@ impl<P: Plant> SteppedBus<P> {
                 let physics = lockstep.receive_before_physics(rig, &f, &mut out)?;
                 match physics {
                     Some(until) if inline => {
+                        let started = std::time::Instant::now();
                         rig.advance_to(until);
                         lockstep.physics_done(rig);
+                        handoff.ran_inline(started.elapsed());
                         Ok(None)
                     }
                     p => Ok(p),
@@ -256,6 +272,7 @@ impl<P: Plant> SteppedBus<P> {
                     if let (Some(t), Some(rig)) = (&g.physics, g.rig.take()) {
                         t.send(rig, until);
                         g.away = true;
+                        g.handoff.offloaded += 1;
                     }
                 }
                 Ok(Err(e)) => g.failure = Some(SimFailure::Sim(e)),
@@ -297,16 +314,123 @@ fn bring_home<P: Plant>(g: &mut Inner<P>) {
     if !std::mem::take(&mut g.away) {
         return;
     }
+    let started = std::time::Instant::now();
     let back = match &g.physics {
         Some(t) => t.wait(),
         None => return,
     };
+    g.handoff.waited(started.elapsed());
     match back {
         Ok(mut rig) => {
             g.lockstep.physics_done(&mut rig);
             g.rig = Some(rig);
         }
         Err(why) => g.failure = Some(SimFailure::Panic(why)),
+    }
+}
+
+/// When a stepped bus with a physics thread hands a SYNC period's physics to it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HandoffPolicy {
+    /// Every period.
+    Always,
+    /// While it pays: the host's wait for the thread's result is measured, and once it
+    /// averages more than [`WAIT_LIMIT`] of what the physics takes here, the physics runs here for
+    /// a stretch of periods ([`INLINE_STRETCH`], doubled after each try of the thread
+    /// that does not pay, up to [`MAX_INLINE_STRETCH`]) before the thread is tried again.
+    /// On an idle machine the thread's result is ready when needed; when other processes
+    /// hold the cores, the thread waits for one and the host would wait for it.
+    Adaptive,
+}
+
+/// Periods of physics run here after the thread was first found not to pay.
+pub const INLINE_STRETCH: u32 = 512;
+/// The longest such stretch (16 s at a 2 ms SYNC).
+pub const MAX_INLINE_STRETCH: u32 = 8192;
+/// Periods run here first, to learn what the physics costs here.
+const LEARN: u32 = 32;
+/// Offloaded periods whose waits are averaged before the thread is judged.
+const JUDGE_AFTER: u32 = 32;
+/// The thread pays while the host's mean wait for it stays below this share of what the
+/// physics takes here (the rest of the hand-off, two channel operations, costs a few µs).
+const WAIT_LIMIT: f64 = 0.3;
+
+/// [`HandoffPolicy`] and its measurements (exponential averages, weight 1/16).
+#[derive(Debug)]
+struct Handoff {
+    policy: HandoffPolicy,
+    /// Periods still to run here before the thread is (tried) again.
+    inline_left: u32,
+    /// Offloaded periods since the thread was last (re)tried.
+    tried: u32,
+    /// The next stretch of periods run here.
+    stretch: u32,
+    inline_s: f64,
+    wait_s: f64,
+    offloaded: u64,
+    inline: u64,
+}
+
+impl Handoff {
+    fn new(policy: HandoffPolicy) -> Self {
+        Handoff {
+            policy,
+            inline_left: if policy == HandoffPolicy::Adaptive {
+                LEARN
+            } else {
+                0
+            },
+            tried: 0,
+            stretch: INLINE_STRETCH,
+            inline_s: 0.0,
+            wait_s: 0.0,
+            offloaded: 0,
+            inline: 0,
+        }
+    }
+
+    /// Whether the next period's physics goes to the thread.
+    fn offload_next(&mut self) -> bool {
+        if self.policy == HandoffPolicy::Always {
+            return true;
+        }
+        if self.inline_left > 0 {
+            self.inline_left -= 1;
+            if self.inline_left == 0 {
+                (self.tried, self.wait_s) = (0, 0.0);
+            }
+            return false;
+        }
+        if self.tried >= JUDGE_AFTER {
+            if self.wait_s > WAIT_LIMIT * self.inline_s {
+                // This period is the stretch's first.
+                self.inline_left = self.stretch - 1;
+                self.stretch = (self.stretch * 2).min(MAX_INLINE_STRETCH);
+                return false;
+            }
+            if self.tried == JUDGE_AFTER {
+                self.stretch = INLINE_STRETCH; // it pays again: back to short stretches
+            }
+        }
+        true
+    }
+
+    fn ran_inline(&mut self, took: std::time::Duration) {
+        self.inline += 1;
+        let s = took.as_secs_f64();
+        self.inline_s = if self.inline == 1 {
+            s
+        } else {
+            self.inline_s + (s - self.inline_s) / 16.0
+        };
+    }
+
+    fn waited(&mut self, took: std::time::Duration) {
+        self.tried = self.tried.saturating_add(1);
+        // The plain mean over a try's first periods (an average from zero would need many
+        // long waits to show), then the exponential one.
+        let weight = f64::from(self.tried.min(16));
+        self.wait_s += (took.as_secs_f64() - self.wait_s) / weight;
     }
 }
 
@@ -421,5 +545,61 @@ impl<P: Plant + Send> CanBus for SteppedBus<P> {
 
     fn supports_fd(&self) -> bool {
         true // memory carries any frame
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration as StdDuration;
+
+    /// Run `periods` through the policy, the physics costing 100 µs here and the host
+    /// waiting `wait` for the thread; how many went to the thread.
+    fn run(h: &mut Handoff, periods: u32, wait: StdDuration) -> u32 {
+        let mut offloaded = 0;
+        for _ in 0..periods {
+            if h.offload_next() {
+                offloaded += 1;
+                h.waited(wait);
+            } else {
+                h.ran_inline(StdDuration::from_micros(100));
+            }
+        }
+        offloaded
+    }
+
+    #[test]
+    fn adaptive_keeps_the_thread_while_it_pays() {
+        let mut h = Handoff::new(HandoffPolicy::Adaptive);
+        // It learns the cost here first, then hands every period over.
+        assert_eq!(run(&mut h, LEARN, StdDuration::ZERO), 0);
+        assert_eq!(run(&mut h, 1000, StdDuration::from_micros(5)), 1000);
+    }
+
+    #[test]
+    fn adaptive_backs_off_when_the_host_would_wait_and_tries_again() {
+        let mut h = Handoff::new(HandoffPolicy::Adaptive);
+        run(&mut h, LEARN, StdDuration::ZERO);
+        // Waits of 80 µs against 100 µs here: judged after a try of JUDGE_AFTER periods,
+        // then a stretch here, doubled after every try that does not pay.
+        let slow = StdDuration::from_micros(80);
+        assert_eq!(run(&mut h, JUDGE_AFTER + INLINE_STRETCH, slow), JUDGE_AFTER);
+        assert_eq!(
+            run(&mut h, JUDGE_AFTER + 2 * INLINE_STRETCH, slow),
+            JUDGE_AFTER
+        );
+        assert_eq!(
+            run(&mut h, JUDGE_AFTER + 4 * INLINE_STRETCH, slow),
+            JUDGE_AFTER
+        );
+        // When it pays again, it stays, and the next stretch is short again.
+        assert_eq!(run(&mut h, 500, StdDuration::from_micros(5)), 500);
+        assert_eq!(h.stretch, INLINE_STRETCH);
+    }
+
+    #[test]
+    fn always_never_measures_itself_out() {
+        let mut h = Handoff::new(HandoffPolicy::Always);
+        assert_eq!(run(&mut h, 1000, StdDuration::from_millis(5)), 1000);
     }
 }
