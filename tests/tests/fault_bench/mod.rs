@@ -17,9 +17,9 @@ use std::future::Future;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use tether_drivers::cia402::{
-    bring_up, AxisConfig, BringUpError, Cia402Rig, Pacing, RigBusConfig, SoftLimits,
-};
+use tether_cli::config::rig_bus_from_plant;
+use tether_cli::rigs::{follower_limits, leader_limits};
+use tether_drivers::cia402::{bring_up, BringUpError, Cia402Rig, Pacing};
 use tether_drivers::socketcan::{CanError, CanErrorFrame};
 use tether_drivers::{
     BusError, BusStats, CanAnyFrame, CanBus, EndpointConfig, Received, SharedClock, TokioClock,
@@ -36,8 +36,8 @@ use tether_host::run::{AxisCurrents, LoopPlacement, Observer, Overrun, OverrunPo
 use tether_host::teleop::TeleopSettings;
 use tether_host::teleop::{build_model, CycleRecord, Feedback, Phase, Setpoints, TeleopModel};
 use tether_models::plant::Plant;
-use tether_models::puma::{FollowerPlant, FollowerRig};
-use tether_models::stewart::{LeaderPlant, LeaderRig};
+use tether_models::puma::FollowerPlant;
+use tether_models::stewart::LeaderPlant;
 use tether_tests::sim::{recorder, spawn_runner, RunnerSim, Seen};
 
 /// SYNC period of every bench run, s (the demo's).
@@ -448,61 +448,6 @@ fn serve<P: Plant + Send + 'static>(
     }
 }
 
-/// A rig bus configuration from a plant's own transmission, as the CLI's
-/// `rig_bus_from_plant` builds it (count 0 at the plant's initial state).
-#[allow(clippy::too_many_arguments)]
-pub fn bus_config<P: Plant>(
-    name: &str,
-    plant: &P,
-    kind: AxisKind,
-    node_ids: [u8; 6],
-    counts_per_revolution: u32,
-    limits: [(f64, f64); 6],
-    max_step: f64,
-    pacing: Pacing,
-) -> RigBusConfig {
-    let axes = (0..6)
-        .map(|i| {
-            let per = plant.axis_per_motor_rad(i);
-            AxisConfig {
-                node_id: node_ids[i],
-                kind,
-                counts_per_revolution,
-                load_per_motor_rad: per,
-                load_at_zero_count: plant.axis_position(i) - plant.motor_angle_rad(i) * per,
-                soft_limits: SoftLimits {
-                    min: limits[i].0,
-                    max: limits[i].1,
-                },
-                max_step,
-                max_effort: None,
-            }
-        })
-        .collect();
-    let mut c = RigBusConfig::new(name, axes, DriveMode::Position, 2000);
-    c.pacing = pacing;
-    c
-}
-
-/// The CLI's leader soft limits: 1 mm inside the stroke's end stops.
-pub fn leader_limits(r: &LeaderRig) -> [(f64, f64); 6] {
-    [(
-        r.actuator.min_length_m + 1e-3,
-        r.actuator.max_length_m - 1e-3,
-    ); 6]
-}
-
-/// The CLI's follower soft limits: 2° inside the hard stops of Table IV.
-pub fn follower_limits(r: &FollowerRig) -> [(f64, f64); 6] {
-    core::array::from_fn(|i| {
-        let j = &r.joints[i];
-        (
-            (j.min_deg + 2.0).to_radians(),
-            (j.max_deg - 2.0).to_radians(),
-        )
-    })
-}
-
 /// A committed sim description with `faults` added.
 pub fn description(kind: RigKind, faults: &FaultPlan) -> SimRigConfig {
     let mut c = SimRigConfig::builtin(kind).expect("committed description");
@@ -559,24 +504,30 @@ impl Bench {
         else {
             panic!("leader and follower rigs");
         };
-        let mut lcfg = bus_config(
+        // The rig buses as `tether` builds them (the composition-root library), soft
+        // limits from the rig files' margins.
+        let mut lcfg = rig_bus_from_plant(
             "leader",
             lsim.plant(),
             AxisKind::Linear,
             ld.file.node_ids,
             ld.file.encoder_counts_per_rev,
-            leader_limits(lrig),
+            leader_limits(lrig, ld.file.host.leader_margin_m()),
             0.001,
+            DriveMode::Position,
+            2000,
             o.pacing,
         );
-        let mut fcfg = bus_config(
+        let mut fcfg = rig_bus_from_plant(
             "follower",
             fsim.plant(),
             AxisKind::Rotary,
             fd.file.node_ids,
             fd.file.encoder_counts_per_rev,
-            follower_limits(frig),
+            follower_limits(frig, fd.file.host.follower_margin_deg()),
             0.02,
+            DriveMode::Position,
+            2000,
             o.pacing,
         );
         // Real drives answer in microseconds; a lock-step simulator on this runtime too.
